@@ -1,0 +1,233 @@
+"""One group's TD3 learner: actor, exploration policy, TD3 loss, target updater and optimisers.
+
+The group names ("teacher_0", ..., "student") live with the caller, who keeps one ``TD3Agent``
+per group. ``update`` is one gradient step, TD3 as in Fujimoto et al. (2018):
+
+- every call: a critic step on the batch (twin critics, clipped double-Q target with target
+  policy smoothing, squared error);
+- every ``policy_delay``-th call (the 2nd, 4th, ...): an actor step on the same batch, its loss
+  ``-Q1(s, pi(s))`` plus the BC loss when the agent has one with a weight > 0, then the soft
+  update of all target networks (actor and critics), as in the TD3 paper and TorchRL's TD3 example.
+
+Randomness (the target policy noise and the exploration noise) comes from TorchRL, which draws
+from the global torch RNG: the caller seeds it once per run, and saves ``torch.get_rng_state()``
+with ``state_dict()`` for an exact resume.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.data import Bounded
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+
+from amtc.models import LIGHT, NetworkConfig, make_action_spec, make_actor, make_critic
+from amtc.objectives import BCLoss
+
+
+@dataclass(frozen=True)
+class TD3Hyperparameters:
+    """TD3 settings; the defaults are DESIGN.md's (the paper's)."""
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    policy_noise: float = 0.1
+    noise_clip: float = 0.2
+    policy_delay: int = 2
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    exploration_sigma: float = 0.1
+    """Std of the Gaussian added to the actor's action while collecting, in action units."""
+    critic_loss: str = "l2"
+    """TorchRL ``distance_loss`` name; "l2" is the TD3 paper's squared error."""
+
+    def __post_init__(self):
+        if not 0.0 <= self.gamma <= 1.0:
+            raise ValueError(f"TD3Hyperparameters.gamma must lie in [0, 1], got {self.gamma}")
+        if not 0.0 < self.tau <= 1.0:
+            raise ValueError(f"TD3Hyperparameters.tau must lie in (0, 1], got {self.tau}")
+        for name in ("policy_noise", "noise_clip", "exploration_sigma"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"TD3Hyperparameters.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("actor_lr", "critic_lr"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"TD3Hyperparameters.{name} must be > 0, got {getattr(self, name)}")
+        if isinstance(self.policy_delay, bool) or not isinstance(self.policy_delay, int) or self.policy_delay < 1:
+            raise ValueError(f"TD3Hyperparameters.policy_delay must be an int >= 1, got {self.policy_delay!r}")
+        if self.critic_loss not in ("l2", "l1", "smooth_l1"):
+            raise ValueError(f"TD3Hyperparameters.critic_loss must be 'l2', 'l1' or 'smooth_l1', got {self.critic_loss!r}")
+
+
+class TD3Agent:
+    """TD3 for one group of agents, with an optional behaviour-cloning term on the actor.
+
+    Args (keyword only):
+        actor: the deterministic actor, ["state", "occupancy"] -> ["action"] inside the box.
+        critic: the Q network template, ["state", "occupancy", "action"] -> ["state_action_value"];
+            ``TD3Loss`` draws two fresh parameter copies from it (the twin critics).
+        action_spec: the action box (``Bounded``), used for target smoothing and exploration.
+        hyperparameters: ``TD3Hyperparameters``.
+        bc_loss: a ``BCLoss`` over this ``actor``, or None for no behaviour cloning.
+        vmap_critics: run the twin critics through ``torch.vmap`` (TorchRL's default) instead of
+            a loop. Off: on CPU, vmapped convolutions made the critic step about 1.7x slower.
+        device: where every network, optimiser state and batch lives.
+
+    ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds clipped
+    Gaussian noise, for collection.
+    """
+
+    def __init__(
+        self,
+        *,
+        actor: TensorDictModule,
+        critic: TensorDictModule,
+        action_spec: Bounded | None = None,
+        hyperparameters: TD3Hyperparameters = TD3Hyperparameters(),
+        bc_loss: BCLoss | None = None,
+        vmap_critics: bool = False,
+        device: torch.device | str = "cpu",
+    ):
+        if bc_loss is not None and bc_loss.actor_network is not actor:
+            raise ValueError("bc_loss must be built over this agent's actor")
+        self.device = torch.device(device)
+        self.hyperparameters = hyperparameters
+        self.action_spec = (action_spec if action_spec is not None else make_action_spec()).to(self.device)
+        self.actor = actor.to(self.device)
+        self.bc_loss = bc_loss
+
+        self.loss = TD3Loss(
+            self.actor,
+            critic.to(self.device),
+            action_spec=self.action_spec,
+            policy_noise=hyperparameters.policy_noise,
+            noise_clip=hyperparameters.noise_clip,
+            loss_function=hyperparameters.critic_loss,
+            delay_actor=True,
+            delay_qvalue=True,
+            deactivate_vmap=not vmap_critics,
+        )
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
+        self.target_updater = SoftUpdate(self.loss, tau=hyperparameters.tau)
+
+        self.exploration_module = AdditiveGaussianModule(
+            spec=self.action_spec,
+            sigma_init=float(hyperparameters.exploration_sigma),
+            sigma_end=float(hyperparameters.exploration_sigma),
+            action_key="action",
+            device=self.device,
+        )
+        self.exploration_policy = TensorDictSequential(self.actor, self.exploration_module)
+
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=hyperparameters.actor_lr)
+        critic_params = [p for p in self.loss.qvalue_network_params.values(True, True) if p.requires_grad]
+        self.critic_optimizer = torch.optim.Adam(critic_params, lr=hyperparameters.critic_lr)
+        self.num_updates = 0
+
+    @property
+    def next_update_trains_actor(self) -> bool:
+        """Whether the next ``update`` call includes the actor step (and so reads ``bc_batch``)."""
+        return (self.num_updates + 1) % self.hyperparameters.policy_delay == 0
+
+    @property
+    def needs_bc_batch(self) -> bool:
+        """Whether the next ``update`` call must be given a ``bc_batch`` (a trace-BC actor step)."""
+        return self.next_update_trains_actor and self._uses_bc() and self.bc_loss.target == "trace"
+
+    def _uses_bc(self) -> bool:
+        return self.bc_loss is not None and self.bc_loss.weight > 0
+
+    def update(self, batch: TensorDictBase, bc_batch: TensorDictBase | None = None) -> dict[str, float]:
+        """One TD3 gradient step on ``batch``; returns the losses as floats.
+
+        ``loss_qvalue`` always; ``loss_actor`` (the TD3 part), and with BC ``loss_bc`` and
+        ``bc_distance``, on actor steps only. ``bc_batch`` (trace rows) is read on actor steps
+        of an agent whose BC target is "trace"; other agents must not be given one.
+        """
+        if bc_batch is not None and not (self._uses_bc() and self.bc_loss.target == "trace"):
+            raise ValueError("bc_batch is only used by an agent with a trace BC loss of weight > 0")
+        if self.needs_bc_batch and bc_batch is None:
+            raise ValueError("this actor step needs bc_batch: the agent's BC target is 'trace'")
+        actor_step = self.next_update_trains_actor
+        batch = batch.to(self.device)
+        self.num_updates += 1
+
+        loss_qvalue, _ = self.loss.value_loss(batch)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        loss_qvalue.backward()
+        self.critic_optimizer.step()
+        losses = {"loss_qvalue": loss_qvalue.item()}
+        if not actor_step:
+            return losses
+
+        loss_actor, _ = self.loss.actor_loss(batch)
+        total = loss_actor
+        if self._uses_bc():
+            bc_data = batch if self.bc_loss.target == "policy" else bc_batch.to(self.device)
+            bc = self.bc_loss(bc_data)
+            total = total + bc["loss_bc"]
+            losses["loss_bc"] = bc["loss_bc"].item()
+            losses["bc_distance"] = bc["bc_distance"].item()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        self.actor_optimizer.step()
+        self.target_updater.step()
+        losses["loss_actor"] = loss_actor.item()
+        return losses
+
+    def state_dict(self) -> dict:
+        """Networks, target networks, optimisers, exploration noise scale and update counter."""
+        return {
+            "loss": self.loss.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "exploration": self.exploration_module.state_dict(),
+            "num_updates": self.num_updates,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restores ``state_dict()`` in place (the actor module keeps its identity)."""
+        missing = {"loss", "actor_optimizer", "critic_optimizer", "exploration", "num_updates"} - set(state)
+        if missing:
+            raise ValueError(f"TD3Agent state is missing {sorted(missing)}")
+        self.loss.load_state_dict(state["loss"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.exploration_module.load_state_dict(state["exploration"])
+        self.num_updates = int(state["num_updates"])
+
+
+def make_agent(
+    *,
+    state_dim: int,
+    map_channels: int,
+    network: NetworkConfig = LIGHT,
+    hyperparameters: TD3Hyperparameters = TD3Hyperparameters(),
+    bc_target: str | None = None,
+    bc_weight: float = 0.0,
+    teacher_actors: Sequence[TensorDictModule] = (),
+    device: torch.device | str = "cpu",
+) -> TD3Agent:
+    """A ``TD3Agent`` with fresh ``make_actor``/``make_critic`` networks.
+
+    Teachers: ``make_agent(state_dim=7, map_channels=2, ...)``. The student:
+    ``state_dim=9, map_channels=3`` and, for BC, ``bc_target`` ("policy" or "trace"),
+    ``bc_weight`` and (for "policy") the teachers' actors in ``teacher_index`` order.
+    """
+    actor = make_actor(state_dim=state_dim, map_channels=map_channels, network=network, device=device)
+    critic = make_critic(state_dim=state_dim, map_channels=map_channels, network=network, device=device)
+    bc_loss = None
+    if bc_target is not None:
+        bc_loss = BCLoss(actor, teacher_actors, target=bc_target, weight=bc_weight)
+    return TD3Agent(
+        actor=actor,
+        critic=critic,
+        action_spec=make_action_spec(device),
+        hyperparameters=hyperparameters,
+        bc_loss=bc_loss,
+        device=device,
+    )

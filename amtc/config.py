@@ -1,0 +1,556 @@
+"""The typed run config: nested frozen dataclasses, YAML presets and ``key=value`` overrides.
+
+Why typed: a run is defined by its config alone (it is saved with the run and read back on
+resume), so every value is type-checked and range-checked when a config is built, and a wrong
+key or value fails at once with an error naming the dotted key, not hours into training.
+
+Layers, later wins:
+
+1. the dataclass defaults below: the paper's hyper-parameters (1 teacher x 4 goals, TD3 batch 512,
+   replay 5000, 250/375 steps, ~10k episodes), except ``network.preset`` which defaults to the
+   CPU-friendly ``light`` encoder;
+2. one preset YAML file holding only the keys it sets (``load_config(None)`` uses
+   ``configs/default.yaml``, the short laptop run that ``python -m amtc.train`` runs);
+3. command-line overrides ``dotted.key=value``, the value parsed as YAML.
+
+Presets live in ``configs/`` at the repository root and are found by name
+(``load_config("smoke")``) relative to this file, which works from a checkout or an editable
+install (``pip install -e .``). A path to any YAML file works too.
+
+YAML is read with YAML 1.2 scalars: ``1e-3`` is a float (PyYAML's 1.1 rules read it as a string)
+and only ``true``/``false`` are booleans (``yes``/``on`` stay strings).
+
+Build configs with ``load_config``, ``config_from_dict`` or ``dataclasses.replace``; all validate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import types
+import typing
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Mapping, Sequence
+
+import torch
+import yaml
+
+CONFIG_VERSION = 1
+"""Schema version this code reads and writes; bump it when keys change meaning."""
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+"""Folder of the named presets (``configs/`` at the repository root)."""
+
+DEFAULT_PRESET = "default"
+
+LAYOUTS = ("random", "empty", "racetrack")
+CURRICULA = ("teachers", "none", "random")
+DEVICES = ("auto", "cpu", "cuda")
+NETWORK_PRESETS = ("light", "paper")
+BC_TARGETS = ("policy", "trace")
+
+
+class ConfigError(ValueError):
+    """A config key or value is wrong; the message names the dotted key or the file."""
+
+
+def _type_name(value: Any) -> str:
+    return type(value).__name__
+
+
+def _coerce(value: Any, hint: Any, key: str) -> Any:
+    """Check ``value`` against a field's type hint; return it normalised (int->float, list->tuple)."""
+    origin = typing.get_origin(hint)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, key)
+    if origin is tuple:
+        elem = typing.get_args(hint)[0]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{key} must be a list, got {value!r} ({_type_name(value)})")
+        return tuple(_coerce(v, elem, f"{key}[{i}]") for i, v in enumerate(value))
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false, got {value!r} ({_type_name(value)})")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} must be an integer, got {value!r} ({_type_name(value)})")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} must be a number, got {value!r} ({_type_name(value)})")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} must be a string, got {value!r} ({_type_name(value)})")
+        return value
+    raise TypeError(f"unsupported config field type {hint!r} for {key}")
+
+
+class _Section:
+    """Base of the config sections: type-checks every field, then runs the section's checks."""
+
+    SECTION: ClassVar[str] = ""
+
+    def _key(self, name: str) -> str:
+        return f"{self.SECTION}.{name}" if self.SECTION else name
+
+    def __post_init__(self) -> None:
+        hints = typing.get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            if dataclasses.is_dataclass(hints[f.name]):
+                continue
+            value = _coerce(getattr(self, f.name), hints[f.name], self._key(f.name))
+            object.__setattr__(self, f.name, value)
+        self._validate()
+
+    def _validate(self) -> None:
+        """Range checks of the section; raise ``ConfigError`` naming the dotted key."""
+
+    def _require(self, name: str, ok: bool, what: str) -> None:
+        if not ok:
+            raise ConfigError(f"{self._key(name)} must be {what}, got {getattr(self, name)!r}")
+
+    def _positive(self, *names: str) -> None:
+        for name in names:
+            self._require(name, getattr(self, name) > 0, "positive")
+
+    def _non_negative(self, *names: str) -> None:
+        for name in names:
+            self._require(name, getattr(self, name) >= 0, ">= 0")
+
+    def _choice(self, name: str, choices: Sequence[str]) -> None:
+        self._require(name, getattr(self, name) in choices, f"one of {', '.join(choices)}")
+
+
+@dataclass(frozen=True)
+class GameConfig(_Section):
+    """The adversarial game. Every curriculum plays ``n_teachers * goals_per_teacher`` goals an
+    episode: ``teachers`` (the method), ``none`` (the student alone on random free-space goals)
+    and ``random`` (teachers act uniformly at random and never learn)."""
+
+    SECTION: ClassVar[str] = "game"
+
+    n_teachers: int = 1
+    goals_per_teacher: int = 4
+    teacher_steps: int = 250
+    student_steps: int = 375
+    success_radius: float = 1.0
+    student_success_reward: float = 5.0
+    student_failure_reward: float = 0.0
+    teacher_success_reward: float = -5.0
+    teacher_failure_reward: float = 5.0
+    layout: str = "random"
+    n_boxes: int = 5
+    box_gap: float = 1.5
+    goal_offset: tuple[float, ...] | None = None
+    curriculum: str = "teachers"
+
+    @property
+    def goals_per_episode(self) -> int:
+        return self.n_teachers * self.goals_per_teacher
+
+    def _validate(self) -> None:
+        self._positive("n_teachers", "goals_per_teacher", "teacher_steps", "student_steps")
+        self._positive("success_radius")
+        for name in (
+            "student_success_reward",
+            "student_failure_reward",
+            "teacher_success_reward",
+            "teacher_failure_reward",
+        ):
+            self._require(name, math.isfinite(getattr(self, name)), "finite")
+        self._choice("layout", LAYOUTS)
+        self._non_negative("n_boxes", "box_gap")
+        self._choice("curriculum", CURRICULA)
+        if self.goal_offset is not None:
+            ok = len(self.goal_offset) == 2 and all(math.isfinite(v) for v in self.goal_offset)
+            self._require("goal_offset", ok, "null or [low, high] of finite numbers")
+            low, high = self.goal_offset
+            self._require("goal_offset", low <= high, "[low, high] with low <= high")
+        if self.layout == "racetrack":
+            warnings.warn(
+                "game.layout is racetrack, the held-out evaluation layout: training on it "
+                "leaks the test set",
+                UserWarning,
+                stacklevel=2,
+            )
+
+
+@dataclass(frozen=True)
+class CollectorConfig(_Section):
+    """Rollout collection. ``num_envs`` games are stepped in lock-step (one batched network call
+    per step). The first ``warmup_episodes`` episodes, counted over all games, use uniform random
+    actions for every agent and count toward ``episodes``; the default, one lock-step round of
+    8 games, gives each teacher of every paper run more than a 512-transition batch. An agent is
+    not updated while its buffer holds fewer than ``td3.batch_size`` transitions."""
+
+    SECTION: ClassVar[str] = "collector"
+
+    num_envs: int = 8
+    warmup_episodes: int = 8
+
+    def _validate(self) -> None:
+        self._positive("num_envs")
+        self._non_negative("warmup_episodes")
+
+
+@dataclass(frozen=True)
+class TD3Config(_Section):
+    """TD3, shared by teachers and student. ``gradient_steps`` is the number of gradient steps of
+    each update of Algorithm 1; the same for every teacher count, so the student gets
+    ``goals_per_episode * gradient_steps`` steps an episode in every run."""
+
+    SECTION: ClassVar[str] = "td3"
+
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    policy_noise: float = 0.1
+    noise_clip: float = 0.2
+    policy_delay: int = 2
+    exploration_sigma: float = 0.1
+    batch_size: int = 512
+    buffer_size: int = 5000
+    gradient_steps: int = 1
+
+    def _validate(self) -> None:
+        self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
+        self._require("tau", 0 < self.tau <= 1, "in (0, 1]")
+        self._require("lr", 0 < self.lr < math.inf, "positive and finite")
+        for name in ("policy_noise", "noise_clip", "exploration_sigma"):
+            self._require(name, 0 <= getattr(self, name) < math.inf, ">= 0 and finite")
+        self._positive("policy_delay", "batch_size", "buffer_size", "gradient_steps")
+        if self.buffer_size < self.batch_size:
+            raise ConfigError(
+                f"td3.buffer_size ({self.buffer_size}) must be >= td3.batch_size ({self.batch_size})"
+            )
+
+
+@dataclass(frozen=True)
+class NetworkConfig(_Section):
+    """Actor/critic architecture: a named preset (``light`` for CPUs, ``paper`` for the paper's
+    CNN), each optional list replacing that part of the preset."""
+
+    SECTION: ClassVar[str] = "network"
+
+    preset: str = "light"
+    conv_channels: tuple[int, ...] | None = None
+    kernels: tuple[int, ...] | None = None
+    strides: tuple[int, ...] | None = None
+    head: tuple[int, ...] | None = None
+
+    def _validate(self) -> None:
+        self._choice("preset", NETWORK_PRESETS)
+        for name in ("conv_channels", "kernels", "strides", "head"):
+            value = getattr(self, name)
+            ok = value is None or (len(value) > 0 and all(v > 0 for v in value))
+            self._require(name, ok, "null or a non-empty list of positive integers")
+        conv_lists = ("conv_channels", "kernels", "strides")
+        conv = {n: len(getattr(self, n)) for n in conv_lists if getattr(self, n) is not None}
+        if len(set(conv.values())) > 1:
+            lengths = ", ".join(f"network.{n} has {k}" for n, k in conv.items())
+            raise ConfigError(f"network conv lists must have one entry per layer: {lengths}")
+
+
+@dataclass(frozen=True)
+class BCConfig(_Section):
+    """Behaviour cloning in the student's actor loss: ``weight`` is beta (0 disables); ``target``
+    is ``policy`` (the teacher's current actor on the student's states) or ``trace`` (the
+    teacher's recorded actions, goal-relabelled)."""
+
+    SECTION: ClassVar[str] = "bc"
+
+    weight: float = 1.0
+    target: str = "policy"
+
+    def _validate(self) -> None:
+        self._require("weight", 0 <= self.weight < math.inf, ">= 0 and finite")
+        self._choice("target", BC_TARGETS)
+
+
+@dataclass(frozen=True)
+class EvalConfig(_Section):
+    """Evaluation of the student without exploration noise, every ``every_episodes`` episodes, on
+    a goal set drawn once from ``seed`` (the same for every run, so runs are comparable)."""
+
+    SECTION: ClassVar[str] = "eval"
+
+    every_episodes: int = 10
+    train_goals: int = 100
+    racetrack_goals: int = 50
+    seed: int = 12345
+    max_steps: int = 375
+
+    def _validate(self) -> None:
+        self._positive("every_episodes", "max_steps")
+        self._non_negative("train_goals", "racetrack_goals", "seed")
+
+
+@dataclass(frozen=True)
+class LogConfig(_Section):
+    """Logging and checkpoints."""
+
+    SECTION: ClassVar[str] = "log"
+
+    tensorboard: bool = True
+    checkpoint_every_episodes: int = 10
+    progress_bar: bool = True
+
+    def _validate(self) -> None:
+        self._positive("checkpoint_every_episodes")
+
+
+@dataclass(frozen=True)
+class Config(_Section):
+    """A whole run. Training stops after ``episodes`` episodes or, when ``env_steps`` is set,
+    once that many environment steps (teachers' and student's together) were taken, whichever
+    comes first; the episode in progress is finished."""
+
+    version: int = CONFIG_VERSION
+    seed: int = 0
+    device: str = "auto"
+    episodes: int = 10_000
+    env_steps: int | None = None
+    game: GameConfig = field(default_factory=GameConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    td3: TD3Config = field(default_factory=TD3Config)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    bc: BCConfig = field(default_factory=BCConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+
+    def _validate(self) -> None:
+        _check_version(self.version)
+        self._require("seed", 0 <= self.seed < 2**63, "an integer in [0, 2**63)")
+        self._choice("device", DEVICES)
+        self._positive("episodes")
+        if self.env_steps is not None:
+            self._positive("env_steps")
+        hints = typing.get_type_hints(type(self))
+        for name in _SECTIONS:
+            if not isinstance(getattr(self, name), hints[name]):
+                raise ConfigError(f"{name} must be a {hints[name].__name__}, got {getattr(self, name)!r}")
+        if self.game.curriculum == "none" and self.bc.weight != 0:
+            raise ConfigError(
+                f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "
+                f"got {self.bc.weight}"
+            )
+
+
+_SECTIONS = ("game", "collector", "td3", "network", "bc", "eval", "log")
+
+
+def _check_version(version: Any) -> None:
+    if version != CONFIG_VERSION:
+        raise ConfigError(
+            f"config version {version!r} is not supported: this amtc reads config version {CONFIG_VERSION}"
+        )
+
+
+def _field_names(cls: type) -> list[str]:
+    return [f.name for f in dataclasses.fields(cls)]
+
+
+def _section_class(name: str) -> type:
+    return typing.get_type_hints(Config)[name]
+
+
+def _unknown_key(key: str, valid: Sequence[str]) -> ConfigError:
+    return ConfigError(f"unknown config key {key!r}; valid keys here: {', '.join(valid)}")
+
+
+def config_from_dict(data: Mapping[str, Any]) -> Config:
+    """Build and validate a ``Config`` from nested plain data; missing keys take the defaults."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"a config must be a mapping of keys, got {_type_name(data)}")
+    if "version" in data:
+        _check_version(data["version"])
+    top = _field_names(Config)
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in top:
+            raise _unknown_key(str(key), top)
+        if key in _SECTIONS:
+            kwargs[key] = _section_from_dict(key, value)
+        else:
+            kwargs[key] = value
+    return Config(**kwargs)
+
+
+def _section_from_dict(name: str, value: Any) -> Any:
+    cls = _section_class(name)
+    if value is None:
+        return cls()
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"{name} is a section and must be a mapping of keys, got {value!r}")
+    valid = _field_names(cls)
+    for key in value:
+        if key not in valid:
+            raise _unknown_key(f"{name}.{key}", valid)
+    return cls(**value)
+
+
+def config_to_dict(config: Config) -> dict[str, Any]:
+    """Nested plain data (lists, not tuples) that ``config_from_dict`` reads back equal."""
+    return _plain(dataclasses.asdict(config))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader with YAML 1.2 booleans (true/false only) and floats (``1e-3`` is a float)."""
+
+
+_BOOL_TAG = "tag:yaml.org,2002:bool"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, regex) for tag, regex in resolvers if tag not in (_BOOL_TAG, _FLOAT_TAG)]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(_BOOL_TAG, re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$"), list("tTfF"))
+_Loader.add_implicit_resolver(
+    _FLOAT_TAG,
+    re.compile(
+        r"""^(?:[-+]?[0-9][0-9_]*\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.[0-9][0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """Parse YAML text with the config's scalar rules; errors name ``source`` and the line."""
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+        where = f"{source}, line {mark.line + 1}" if mark is not None else source
+        problem = getattr(err, "problem", None) or str(err)
+        raise ConfigError(f"{where}: not valid YAML: {problem}") from err
+
+
+def preset_names() -> list[str]:
+    """Names of the presets in ``configs/``."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+
+
+def _resolve_path(path: str | Path) -> Path:
+    candidate = Path(path)
+    if candidate.is_file():
+        return candidate
+    is_name = isinstance(path, str) and "/" not in path and candidate.suffix not in (".yaml", ".yml")
+    if is_name and (CONFIG_DIR / f"{path}.yaml").is_file():
+        return CONFIG_DIR / f"{path}.yaml"
+    hint = f"; presets by name: {', '.join(preset_names())}" if is_name else ""
+    raise FileNotFoundError(f"config file not found: {candidate}{hint}")
+
+
+def _read_yaml_file(path: Path) -> dict[str, Any]:
+    data = parse_yaml(path.read_text(encoding="utf-8"), str(path))
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a config file must hold a mapping of keys, got {_type_name(data)}")
+    return data
+
+
+def _check_override_key(parts: Sequence[str], override: str) -> None:
+    """Check an override's key path against the schema before its value is parsed."""
+    top = _field_names(Config)
+    if parts[0] not in top:
+        raise _unknown_key(parts[0], top)
+    if parts[0] not in _SECTIONS:
+        if len(parts) > 1:
+            raise ConfigError(f"override {override!r}: {parts[0]} is not a section and has no keys")
+        return
+    if len(parts) == 1:
+        raise ConfigError(
+            f"override {override!r}: {parts[0]} is a section; set one of its keys, e.g. {parts[0]}.<key>=value"
+        )
+    valid = _field_names(_section_class(parts[0]))
+    if len(parts) > 2 or parts[1] not in valid:
+        raise _unknown_key(".".join(parts), valid)
+
+
+def apply_overrides(data: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Return a copy of nested config data with ``dotted.key=value`` overrides applied."""
+    result = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+    for override in overrides:
+        key, sep, text = override.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"override {override!r} must look like dotted.key=value")
+        parts = key.split(".")
+        _check_override_key(parts, override)
+        value = parse_yaml(text, f"override {override!r}")
+        if len(parts) == 1:
+            result[parts[0]] = value
+        else:
+            section = result.get(parts[0])
+            result[parts[0]] = {**(section if isinstance(section, Mapping) else {}), parts[1]: value}
+    return result
+
+
+def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -> Config:
+    """Load a preset (path, or name in ``configs/``; None = ``default``) and apply overrides.
+
+    The preset's keys are laid over the dataclass defaults, then the overrides over both.
+    Raises ``FileNotFoundError`` for a missing file and ``ConfigError`` (a ``ValueError``) for
+    bad YAML, unknown keys or bad values, naming the file or the dotted key.
+    """
+    if isinstance(overrides, str):
+        raise TypeError("overrides must be a sequence of 'key=value' strings, not one string")
+    file = _resolve_path(DEFAULT_PRESET if path is None else path)
+    data = _read_yaml_file(file)
+    try:
+        base = config_from_dict(data)
+    except ConfigError as err:
+        raise ConfigError(f"{file}: {err}") from err
+    return config_from_dict(apply_overrides(config_to_dict(base), overrides))
+
+
+def save_config(config: Config, path: str | Path) -> None:
+    """Write the config as YAML (atomically, so a crash never leaves half a config)."""
+    # Imported here: amtc.run_dir imports this module to read configs back.
+    from amtc.run_dir import atomic_write_bytes
+
+    text = yaml.safe_dump(config_to_dict(config), sort_keys=False, default_flow_style=False)
+    atomic_write_bytes(Path(path), text.encode("utf-8"))
+
+
+def read_config(path: str | Path) -> Config:
+    """Read a config file such as a run's ``config.yaml``; unlike ``load_config`` no preset is applied."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file not found: {path}")
+    try:
+        return config_from_dict(_read_yaml_file(path))
+    except ConfigError as err:
+        raise ConfigError(f"{path}: {err}") from err
+
+
+def resolve_device(config: Config) -> torch.device:
+    """The torch device of a run: ``auto`` is cuda when available, else cpu."""
+    if config.device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if config.device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("device is cuda but CUDA is not available here; use device=cpu or device=auto")
+    return torch.device(config.device)

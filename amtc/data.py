@@ -1,0 +1,154 @@
+"""Per-agent transitions from collected trials, and the replay buffers that hold them.
+
+The collector hands over time-ordered rows of several games (see :mod:`amtc.torchrl_env` for the
+keys). A teacher's reward is known only when the student's attempt ends, long after its last
+action, so rows are held back per game until their trial is complete. A complete trial then
+gives:
+
+- teacher transitions (state 7, map 2 x 75 x 75): reward 0 on every step but the last, which
+  gets the trial's teacher reward and is terminal (the teacher's part of the trial ends there);
+- student transitions (state 9, map 3 x 75 x 75): the sparse reward on the attempt's last step,
+  terminal on success, truncated (bootstrapped) when its steps ran out, with ``teacher_index``,
+  the teacher who set the goal;
+- trace rows for behaviour cloning: the teacher's recorded (state, action) pairs relabelled
+  with the goal it reached, in the student's shape: ``|| pi_S(s_t, g) - a_t ||^2``.
+
+Buffers are TorchRL ``TensorDictReplayBuffer`` s on ``LazyTensorStorage`` (maps stay uint8).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+
+@dataclass
+class TrialRecord:
+    """What one finished trial tells the logger."""
+
+    teacher_index: int
+    success: bool
+    student_reward: float
+    teacher_reward: float
+    goal_distance: float
+    student_steps: int
+    teacher_steps: int
+
+
+@dataclass
+class Trial:
+    teacher: TensorDict | None
+    student: TensorDict
+    trace: TensorDict | None
+    record: TrialRecord
+
+
+def _transitions(rows: TensorDict, group: str, reward: torch.Tensor, terminated: torch.Tensor,
+                 truncated: torch.Tensor) -> TensorDict:
+    return TensorDict(
+        {
+            "state": rows[group, "state"],
+            "occupancy": rows[group, "occupancy"],
+            "action": rows["action"],
+            "next": {
+                "state": rows["next", group, "state"],
+                "occupancy": rows["next", group, "occupancy"],
+                "reward": reward,
+                "terminated": terminated,
+                "truncated": truncated,
+                "done": terminated | truncated,
+            },
+        },
+        batch_size=rows.batch_size,
+    )
+
+
+def split_trial(rows: TensorDict) -> Trial:
+    """Transitions of one complete trial: ``rows`` [L] in time order, the last ending it."""
+    end = rows[-1]
+    teacher_mask = rows["phase"] == 0
+    student_rows = rows[~teacher_mask]
+    teacher_rows = rows[teacher_mask]
+    length = student_rows.shape[0]
+    success = bool(end["next", "success"].item())
+    last = torch.zeros(length, 1, dtype=torch.bool)
+    last[-1] = True
+    student = _transitions(
+        student_rows, "student", student_rows["next", "student_reward"],
+        terminated=last & success, truncated=last & (not success),
+    )
+    student["teacher_index"] = student_rows["teacher_index"]
+    goal = student_rows[0]["student", "state"][7:9]
+    start = student_rows[0]["student", "state"][:2]
+    teacher = trace = None
+    n_teacher = teacher_rows.shape[0]
+    if n_teacher:
+        teacher_reward = torch.zeros(n_teacher, 1)
+        teacher_reward[-1] = end["next", "teacher_reward"]
+        terminal = torch.zeros(n_teacher, 1, dtype=torch.bool)
+        terminal[-1] = True
+        teacher = _transitions(
+            teacher_rows, "teacher", teacher_reward,
+            terminated=terminal, truncated=torch.zeros_like(terminal),
+        )
+        goal_channel = student_rows[0]["student", "occupancy"][2:3]
+        trace = TensorDict(
+            {
+                "state": torch.cat([teacher_rows["teacher", "state"], goal.expand(n_teacher, 2)], -1),
+                "occupancy": torch.cat(
+                    [teacher_rows["teacher", "occupancy"], goal_channel.expand(n_teacher, -1, -1, -1)], 1
+                ),
+                "action": teacher_rows["action"],
+            },
+            batch_size=[n_teacher],
+        )
+    record = TrialRecord(
+        teacher_index=int(end["teacher_index"].item()),
+        success=success,
+        student_reward=float(end["next", "student_reward"].item()),
+        teacher_reward=float(end["next", "teacher_reward"].item()),
+        goal_distance=float(torch.linalg.vector_norm(goal - start).item()),
+        student_steps=length,
+        teacher_steps=n_teacher,
+    )
+    return Trial(teacher, student, trace, record)
+
+
+class TrialAssembler:
+    """Cuts the collector's [games, time] batches into complete trials, game by game."""
+
+    def __init__(self, num_games: int):
+        self._pending: list[TensorDict | None] = [None] * num_games
+
+    def add(self, batch: TensorDict) -> list[Trial]:
+        """Trials completed in ``batch`` [games, time]; rows of unfinished trials are kept."""
+        if batch.ndim != 2 or batch.shape[0] != len(self._pending):
+            raise ValueError(f"expected a batch [{len(self._pending)}, time], got {tuple(batch.shape)}")
+        trials = []
+        for game in range(batch.shape[0]):
+            rows = batch[game]
+            if self._pending[game] is not None:
+                rows = torch.cat([self._pending[game], rows])
+            ends = rows["next", "trial_done"].reshape(-1).nonzero().reshape(-1).tolist()
+            start = 0
+            for end in ends:
+                trials.append(split_trial(rows[start : end + 1]))
+                start = end + 1
+            self._pending[game] = rows[start:].clone() if start < rows.shape[0] else None
+        return trials
+
+    def state_dict(self) -> dict:
+        return {"pending": [None if rows is None else rows.to_dict() for rows in self._pending]}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._pending = [
+            None if rows is None else TensorDict.from_dict(rows) for rows in state["pending"]
+        ]
+
+
+def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
+    """A uniform replay buffer of ``size`` transitions, sampled ``batch_size`` at a time."""
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size)

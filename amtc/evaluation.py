@@ -1,0 +1,458 @@
+"""Held-out evaluation of the student: fixed seeded cases, a deterministic policy, honest rates.
+
+- Cases (:func:`make_eval_cases`): a start pose and a goal in free space on a layout, drawn only
+  from ``numpy.random.default_rng(seed)``, so the same seed gives the same cases in every run and
+  process. :func:`held_out_sets` gives the project's two sets: 100 cases on the training layout
+  distribution and 50 on the racetrack.
+- Reachability: a case is kept only if its goal is connected to its start through the free
+  space the car fits in (:func:`is_reachable`): a 4-connected flood fill over a grid of
+  ``REACH_CELL`` (0.25 m) cells whose centres keep ``REACH_CLEARANCE`` (the car's half width
+  plus 0.3 m) from every wall and box. Otherwise the case is drawn again.
+- Running (:func:`evaluate_student`): every case is attempted once by the policy as given (pass
+  the bare actor, not an exploration wrapper). Several worlds step in lock-step and one policy
+  call serves all running attempts. An attempt ends on the step that brings the car within
+  ``success_radius`` of the goal, or after ``max_steps`` steps.
+- Rates are per attempt: ``success_rate`` = successes / attempts (the public code divided by
+  trials).
+- Every attempt starts from a fresh reset (PyBullet state restored, the car at rest), so the
+  result of a case does not depend on which world ran it or on ``num_envs``, as long as the
+  policy's output for a row does not depend on the other rows of its batch.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+from PIL import Image
+from tensordict import TensorDict, TensorDictBase
+
+from amtc import layouts
+from amtc.car import FOOTPRINT_HALF_WIDTH
+from amtc.layouts import ARENA_HALF, Layout, RandomLayout
+from amtc.observations import student_observation
+from amtc.rendering import STUDENT_PATH, draw_top_down
+from amtc.world import TIME_STEP, CarWorld, resolve_layout
+
+logger = logging.getLogger(__name__)
+
+REACH_CELL = 0.25
+"""Side of a flood-fill cell (m)."""
+
+REACH_CLEARANCE = FOOTPRINT_HALF_WIDTH + 0.3
+"""Clearance a cell centre needs to count as drivable (m): the car's half width plus 0.3 m."""
+
+HELD_OUT_SEED = 20_230_001
+"""Seed of the project's held-out sets; the racetrack set uses ``HELD_OUT_SEED + 1``."""
+
+RANDOM_CASES = 100
+RACETRACK_CASES = 50
+
+_WORLD_SPAWN_MARGIN = 0.5
+"""The smallest spawn margin a :class:`CarWorld` accepts; cases need at least this clearance."""
+
+Policy = Callable[[TensorDict], TensorDict]
+
+
+@dataclass(frozen=True)
+class EvalCase:
+    """One held-out attempt: the layout, the car's start pose (x, y, yaw) and the goal (x, y)."""
+
+    layout: Layout
+    start: tuple[float, float, float]
+    goal: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        try:
+            layout = layouts.as_layout(self.layout)
+            start = tuple(float(v) for v in self.start)
+            goal = tuple(float(v) for v in self.goal)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"EvalCase needs boxes, (x, y, yaw) and (x, y): {error}") from error
+        if len(start) != 3 or not all(math.isfinite(v) for v in start):
+            raise ValueError(f"EvalCase start must be finite (x, y, yaw), got {self.start!r}")
+        if len(goal) != 2 or not all(math.isfinite(v) for v in goal):
+            raise ValueError(f"EvalCase goal must be finite (x, y), got {self.goal!r}")
+        object.__setattr__(self, "layout", layout)
+        object.__setattr__(self, "start", start)
+        object.__setattr__(self, "goal", goal)
+
+    @property
+    def distance(self) -> float:
+        """Straight-line distance from the start to the goal (m)."""
+        return math.hypot(self.goal[0] - self.start[0], self.goal[1] - self.start[1])
+
+
+@dataclass(frozen=True, eq=False)
+class EvalResult:
+    """Summary and per-attempt outcomes of :func:`evaluate_student`, in the order of the cases."""
+
+    success_rate: float
+    """Successful attempts / attempts."""
+    final_distance: float
+    """Mean over attempts of the distance to the goal when the attempt ended (m)."""
+    steps_to_goal: float
+    """Mean steps of the successful attempts; NaN when none succeeded."""
+    n_attempts: int
+    attempt_success: np.ndarray
+    """bool (n_attempts,)."""
+    attempt_distance: np.ndarray
+    """float64 (n_attempts,): final distance to the goal (m)."""
+    attempt_steps: np.ndarray
+    """int64 (n_attempts,): steps taken (``max_steps`` for a failure)."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain Python values, for logs and JSON."""
+        return {
+            "success_rate": self.success_rate,
+            "final_distance": self.final_distance,
+            "steps_to_goal": self.steps_to_goal,
+            "n_attempts": self.n_attempts,
+            "attempt_success": self.attempt_success.tolist(),
+            "attempt_distance": self.attempt_distance.tolist(),
+            "attempt_steps": self.attempt_steps.tolist(),
+        }
+
+
+# Reachability ----------------------------------------------------------------------------------
+
+
+def _cell_centres(cell: float) -> np.ndarray:
+    count = int(round(2 * ARENA_HALF / cell))
+    return -ARENA_HALF + (np.arange(count) + 0.5) * (2 * ARENA_HALF / count)
+
+
+def free_cells(
+    layout: Layout, clearance: float = REACH_CLEARANCE, cell: float = REACH_CELL
+) -> np.ndarray:
+    """bool (n, n) grid, [row = x index, column = y index]: cell centres ``clearance`` clear.
+
+    The same distance as :func:`amtc.layouts.clearance`, computed for the whole grid at once.
+    """
+    if not (math.isfinite(cell) and 0 < cell < ARENA_HALF):
+        raise ValueError(f"cell must be in (0, {ARENA_HALF}) m, got {cell!r}")
+    if not (math.isfinite(clearance) and clearance >= 0):
+        raise ValueError(f"clearance must be >= 0, got {clearance!r}")
+    centres = _cell_centres(cell)
+    x, y = np.meshgrid(centres, centres, indexing="ij")
+    distance = ARENA_HALF - np.maximum(np.abs(x), np.abs(y))
+    for box in layouts.as_layout(layout):
+        half_x, half_y = box.half
+        dx = np.maximum(np.abs(x - box.x) - half_x, 0.0)
+        dy = np.maximum(np.abs(y - box.y) - half_y, 0.0)
+        distance = np.minimum(distance, np.hypot(dx, dy))
+    return distance >= clearance
+
+
+def is_reachable(
+    layout: Layout,
+    start: Sequence[float],
+    goal: Sequence[float],
+    *,
+    clearance: float = REACH_CLEARANCE,
+    cell: float = REACH_CELL,
+) -> bool:
+    """Whether ``goal`` (x, y) is connected to ``start`` (x, y, ...) through drivable cells.
+
+    A breadth-first flood fill over the 4-connected grid of :func:`free_cells`. A point whose own
+    cell is not drivable is unreachable.
+    """
+    free = free_cells(layout, clearance, cell)
+    count = free.shape[0]
+    size = 2 * ARENA_HALF / count
+
+    def index(point: Sequence[float]) -> tuple[int, int] | None:
+        i, j = (int(math.floor((float(v) + ARENA_HALF) / size)) for v in point[:2])
+        if 0 <= i < count and 0 <= j < count and free[i, j]:
+            return i, j
+        return None
+
+    source, target = index(start), index(goal)
+    if source is None or target is None:
+        return False
+    seen = np.zeros_like(free)
+    seen[source] = True
+    frontier = deque([source])
+    while frontier:
+        i, j = frontier.popleft()
+        if (i, j) == target:
+            return True
+        for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
+            if 0 <= a < count and 0 <= b < count and free[a, b] and not seen[a, b]:
+                seen[a, b] = True
+                frontier.append((a, b))
+    return False
+
+
+# Cases -----------------------------------------------------------------------------------------
+
+
+def _layout_source(layout: Any, n_boxes: int, box_gap: float) -> RandomLayout | Layout:
+    if isinstance(layout, str) and layout == "random":
+        return RandomLayout(n_boxes=n_boxes, gap=box_gap)
+    return resolve_layout(layout)
+
+
+def make_eval_cases(
+    layout: Any,
+    n: int,
+    seed: int,
+    *,
+    n_boxes: int = 5,
+    box_gap: float = 1.5,
+    margin: float = 1.0,
+    success_radius: float = 1.0,
+    min_distance: float = 2.0,
+    max_distance: float | None = None,
+    max_tries: int = 1000,
+) -> tuple[EvalCase, ...]:
+    """``n`` reachable cases drawn from ``numpy.random.default_rng(seed)`` alone.
+
+    ``layout``: ``"random"`` (a fresh ``RandomLayout(n_boxes, gap=box_gap)`` per case),
+    ``"racetrack"``, ``"empty"``, a :class:`RandomLayout` or boxes. Start and goal are free
+    points ``margin`` clear of walls and boxes, the start heading uniform in [-pi, pi); the goal
+    lies between ``min_distance`` (which must exceed ``success_radius``) and ``max_distance``
+    (None: no bound) from the start and is reachable from it (:func:`is_reachable`). A case
+    that fails a check is drawn again, layout included, up to ``max_tries`` times.
+    """
+    if not (isinstance(n, int) and n > 0):
+        raise ValueError(f"n must be a positive integer, got {n!r}")
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    if not (math.isfinite(margin) and _WORLD_SPAWN_MARGIN <= margin < ARENA_HALF):
+        raise ValueError(f"margin must be in [{_WORLD_SPAWN_MARGIN}, {ARENA_HALF}) m, got {margin!r}")
+    if not (math.isfinite(success_radius) and success_radius > 0):
+        raise ValueError(f"success_radius must be positive, got {success_radius!r}")
+    if not (math.isfinite(min_distance) and min_distance > success_radius):
+        raise ValueError(
+            f"min_distance ({min_distance!r}) must be finite and exceed "
+            f"success_radius ({success_radius})"
+        )
+    if max_distance is not None and not max_distance > min_distance:
+        raise ValueError(f"max_distance ({max_distance!r}) must exceed min_distance ({min_distance})")
+    if not (isinstance(max_tries, int) and max_tries > 0):
+        raise ValueError(f"max_tries must be a positive integer, got {max_tries!r}")
+    source = _layout_source(layout, n_boxes, box_gap)
+    rng = np.random.default_rng(seed)
+    cases = []
+    for number in range(n):
+        for _ in range(max_tries):
+            boxes = source.sample(rng) if isinstance(source, RandomLayout) else source
+            x, y = layouts.sample_free_point(boxes, rng, margin)
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            goal = layouts.sample_free_point(boxes, rng, margin)
+            distance = math.hypot(goal[0] - x, goal[1] - y)
+            if distance < min_distance or (max_distance is not None and distance > max_distance):
+                continue
+            if is_reachable(boxes, (x, y), goal):
+                cases.append(EvalCase(boxes, (x, y, yaw), goal))
+                break
+        else:
+            raise ValueError(
+                f"case {number}: no reachable start and goal {min_distance}-{max_distance} m apart "
+                f"with margin {margin} m found in {max_tries} tries"
+            )
+    return tuple(cases)
+
+
+def held_out_sets(
+    *, n_boxes: int = 5, box_gap: float = 1.5, success_radius: float = 1.0
+) -> dict[str, tuple[EvalCase, ...]]:
+    """The project's held-out sets: ``"random"`` (100 cases, the training layout distribution)
+    and ``"racetrack"`` (50 cases), the same in every run."""
+    common = {"n_boxes": n_boxes, "box_gap": box_gap, "success_radius": success_radius}
+    return {
+        "random": make_eval_cases("random", RANDOM_CASES, HELD_OUT_SEED, **common),
+        "racetrack": make_eval_cases("racetrack", RACETRACK_CASES, HELD_OUT_SEED + 1, **common),
+    }
+
+
+# Running ---------------------------------------------------------------------------------------
+
+StepObserver = Callable[[CarWorld, int, bool], None]
+"""Called with (world, case index, attempt ended) after each reset and each step."""
+
+
+def _check_run_arguments(
+    cases: Sequence[EvalCase], max_steps: int, success_radius: float, num_envs: int
+) -> None:
+    if not (isinstance(max_steps, int) and max_steps > 0):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not (math.isfinite(success_radius) and success_radius > 0):
+        raise ValueError(f"success_radius must be positive, got {success_radius!r}")
+    if not (isinstance(num_envs, int) and num_envs > 0):
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if len(cases) == 0:
+        raise ValueError("cases is empty")
+    for number, case in enumerate(cases):
+        if not isinstance(case, EvalCase):
+            raise ValueError(f"case {number} is not an EvalCase: {case!r}")
+        if case.distance <= success_radius:
+            raise ValueError(
+                f"case {number}: the goal is within success_radius ({success_radius} m) of the start"
+            )
+
+
+def _actions(
+    policy: Policy, observations: list[dict[str, np.ndarray]], device: torch.device
+) -> np.ndarray:
+    """One policy call for all running attempts: (B, 2) float64 actions on the CPU."""
+    batch = len(observations)
+    td = TensorDict(
+        {
+            "state": torch.from_numpy(np.stack([o["state"] for o in observations])),
+            "occupancy": torch.from_numpy(np.stack([o["occupancy"] for o in observations])),
+        },
+        batch_size=[batch],
+    ).to(device)
+    with torch.no_grad():
+        out = policy(td)
+    if not isinstance(out, TensorDictBase) or "action" not in out.keys():
+        raise ValueError("policy must return a TensorDict with an 'action' entry")
+    action = out.get("action")
+    if tuple(action.shape) != (batch, 2):
+        raise ValueError(f"policy 'action' must have shape ({batch}, 2), got {tuple(action.shape)}")
+    return action.detach().to("cpu", torch.float64).numpy()
+
+
+def _run(
+    policy: Policy,
+    cases: Sequence[EvalCase],
+    max_steps: int,
+    success_radius: float,
+    num_envs: int,
+    device: torch.device,
+    observer: StepObserver | None = None,
+) -> EvalResult:
+    """Attempt every case once, ``num_envs`` worlds in lock-step, one policy call a step."""
+    count = len(cases)
+    success = np.zeros(count, dtype=bool)
+    distance = np.zeros(count, dtype=np.float64)
+    steps = np.zeros(count, dtype=np.int64)
+    worlds = [
+        CarWorld(layout="empty", spawn_margin=_WORLD_SPAWN_MARGIN)
+        for _ in range(min(num_envs, count))
+    ]
+    pending = deque(range(count))
+    running: list[int | None] = [None] * len(worlds)
+
+    def start(slot: int) -> None:
+        number = pending.popleft()
+        case = cases[number]
+        worlds[slot].reset(options={"layout": case.layout, "pose": case.start})
+        running[slot] = number
+        if observer is not None:
+            observer(worlds[slot], number, False)
+
+    try:
+        for slot in range(len(worlds)):
+            start(slot)
+        while any(number is not None for number in running):
+            active = [slot for slot, number in enumerate(running) if number is not None]
+            observations = [
+                student_observation(worlds[slot], cases[running[slot]].goal, success_radius)
+                for slot in active
+            ]
+            actions = _actions(policy, observations, device)
+            for slot, action in zip(active, actions):
+                world, number = worlds[slot], running[slot]
+                world.step(action)
+                goal = cases[number].goal
+                gap = math.hypot(world.position[0] - goal[0], world.position[1] - goal[1])
+                reached = gap <= success_radius
+                ended = reached or world.steps >= max_steps
+                if observer is not None:
+                    observer(world, number, ended)
+                if ended:
+                    success[number], distance[number], steps[number] = reached, gap, world.steps
+                    running[slot] = None
+                    if pending:
+                        start(slot)
+    finally:
+        for world in worlds:
+            world.close()
+    return EvalResult(
+        success_rate=float(success.mean()),
+        final_distance=float(distance.mean()),
+        steps_to_goal=float(steps[success].mean()) if success.any() else math.nan,
+        n_attempts=count,
+        attempt_success=success,
+        attempt_distance=distance,
+        attempt_steps=steps,
+    )
+
+
+def evaluate_student(
+    policy: Policy,
+    cases: Sequence[EvalCase],
+    *,
+    max_steps: int = 375,
+    success_radius: float = 1.0,
+    num_envs: int = 8,
+    device: str | torch.device = "cpu",
+) -> EvalResult:
+    """Attempt every case once with a deterministic ``policy`` and summarise per attempt.
+
+    ``policy`` takes a TensorDict of batch [B] with ``state`` float32 (B, 9) and ``occupancy``
+    uint8 (B, 3, 75, 75) on ``device`` and returns a TensorDict with ``action`` (B, 2)
+    [throttle, steer]; it is called under ``torch.no_grad()``, once per lock-step of up to
+    ``num_envs`` attempts.
+    """
+    _check_run_arguments(cases, max_steps, success_radius, num_envs)
+    result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device))
+    logger.info(
+        "evaluated %d attempts: success rate %.3f, final distance %.2f m, steps to goal %.1f",
+        result.n_attempts, result.success_rate, result.final_distance, result.steps_to_goal,
+    )
+    return result
+
+
+def save_attempts_gif(
+    policy: Policy,
+    cases: Sequence[EvalCase],
+    path: str | Path,
+    *,
+    max_steps: int = 375,
+    success_radius: float = 1.0,
+    device: str | torch.device = "cpu",
+    every: int = 2,
+) -> Path:
+    """Run ``cases`` one after another and write an animated GIF of top-down frames.
+
+    A frame every ``every`` steps (and at each attempt's start and end) shows the layout, the
+    goal disc, the start, the path so far and the car; each attempt's last frame is held for
+    half a second. Returns the path written.
+    """
+    _check_run_arguments(cases, max_steps, success_radius, 1)
+    if not (isinstance(every, int) and every > 0):
+        raise ValueError(f"every must be a positive integer, got {every!r}")
+    path = Path(path)
+    frames: list[Image.Image] = []
+    durations: list[int] = []
+    frame_ms = max(int(round(1000 * every * TIME_STEP)), 20)
+
+    def record(world: CarWorld, number: int, ended: bool) -> None:
+        if not ended and world.steps % every != 0:
+            return
+        state = world.state()
+        picture = draw_top_down(
+            world.layout,
+            car_pose=(float(state[0]), float(state[1]), float(state[4]) * math.pi),
+            goal=cases[number].goal,
+            goal_radius=success_radius,
+            start=world.path[0],
+            paths=[(world.path, STUDENT_PATH)],
+        )
+        frames.append(Image.fromarray(picture))
+        durations.append(500 if ended else frame_ms)
+
+    _run(policy, cases, max_steps, success_radius, 1, torch.device(device), observer=record)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=durations, loop=0)
+    logger.info("wrote %d frames of %d attempts to %s", len(frames), len(cases), path)
+    return path

@@ -1,0 +1,141 @@
+"""GoalReaching-v0: the student alone, driving to a goal sampled in free space.
+
+This is the no-curriculum baseline's env and the evaluation env: the same car, arena and
+observations as the student of :mod:`amtc.teacher_student_v0`, with goals drawn uniformly from
+the free space instead of set by a teacher.
+
+## Action Space
+``Box([0, -0.6], [1, 0.6], float32)``: [throttle, steer (rad)]. Finite values outside the box are
+clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
+
+## Observation Space
+``Dict(state: Box(9,) float32, occupancy: Box(0, 1, (3, 75, 75), uint8))``:
+``state`` = [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy, gx, gy] and ``occupancy`` = the top-down
+maps [car, obstacles, goal disc] (see :mod:`amtc.raster`).
+
+## Rewards
+``success_reward`` (+5) on the step that brings the car within ``success_radius`` of the goal,
+else ``failure_reward`` (0).
+
+## Starting State
+A fresh layout from ``layout`` and the car at rest at a free point, heading uniform in
+[-pi, pi); the goal a free point ``goal_margin`` clear of walls and boxes and farther than
+``success_radius`` from the start. ``reset(options=...)`` may fix ``goal`` (x, y), ``pose``
+(x, y, yaw) and ``layout`` (boxes).
+
+## Episode End
+``terminated`` on success; ``truncated`` after ``max_steps`` (375) steps.
+
+## Info
+``distance`` (to the goal, m), ``success`` (bool), ``goal`` (x, y).
+
+## Arguments
+``layout`` ("random"), ``max_steps`` (375), ``success_radius`` (1.0), ``success_reward`` (5.0),
+``failure_reward`` (0.0), ``goal_margin`` (1.0), ``render_mode`` (None or "rgb_array").
+
+## Version History
+- v0: first release.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from amtc.layouts import ARENA_HALF
+from amtc.observations import action_space, student_observation, student_space
+from amtc.world import CarWorld
+
+
+class GoalReachingEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        layout: Any = "random",
+        max_steps: int = 375,
+        success_radius: float = 1.0,
+        success_reward: float = 5.0,
+        failure_reward: float = 0.0,
+        goal_margin: float = 1.0,
+        render_mode: str | None = None,
+    ):
+        if not (isinstance(max_steps, int) and max_steps > 0):
+            raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        if not (math.isfinite(success_radius) and success_radius > 0):
+            raise ValueError(f"success_radius must be positive, got {success_radius!r}")
+        if not all(math.isfinite(v) for v in (success_reward, failure_reward)):
+            raise ValueError("success_reward and failure_reward must be finite")
+        if not 0 < goal_margin < ARENA_HALF:
+            raise ValueError(f"goal_margin must be in (0, {ARENA_HALF}), got {goal_margin!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.world = CarWorld(layout=layout)
+        self.max_steps = max_steps
+        self.success_radius = float(success_radius)
+        self.success_reward = float(success_reward)
+        self.failure_reward = float(failure_reward)
+        self.goal_margin = float(goal_margin)
+        self.render_mode = render_mode
+        self.observation_space = student_space()
+        self.action_space = action_space()
+        self.goal: tuple[float, float] = (0.0, 0.0)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        goal = options.pop("goal", None)
+        self.world.reset(seed=seed, options=options)
+        self.goal = self._goal(goal)
+        return self._observation(), self._info()
+
+    def _goal(self, goal) -> tuple[float, float]:
+        if goal is not None:
+            try:
+                gx, gy = (float(v) for v in goal)
+            except (TypeError, ValueError) as error:
+                raise ValueError(f"goal must be (x, y), got {goal!r}") from error
+            if not (math.isfinite(gx) and math.isfinite(gy)):
+                raise ValueError(f"goal must be finite, got {goal!r}")
+            if self.world.clearance(gx, gy) < 0:
+                raise ValueError(f"goal ({gx}, {gy}) is outside the free space")
+            return gx, gy
+        start = self.world.position
+        for _ in range(1000):
+            gx, gy = self.world.sample_free_point(self.goal_margin)
+            if math.hypot(gx - start[0], gy - start[1]) > self.success_radius:
+                return gx, gy
+        raise ValueError("no free goal farther than success_radius from the start was found")
+
+    def distance(self) -> float:
+        x, y = self.world.position
+        return math.hypot(x - self.goal[0], y - self.goal[1])
+
+    def step(self, action):
+        self.world.step(action)
+        success = self.distance() <= self.success_radius
+        reward = self.success_reward if success else self.failure_reward
+        truncated = not success and self.world.steps >= self.max_steps
+        return self._observation(), reward, success, truncated, self._info()
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        return student_observation(self.world, self.goal, self.success_radius)
+
+    def _info(self) -> dict[str, Any]:
+        distance = self.distance()
+        return {
+            "distance": distance,
+            "success": distance <= self.success_radius,
+            "goal": np.asarray(self.goal, dtype=np.float32),
+        }
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self.world.render(goal=self.goal)
+        return None
+
+    def close(self):
+        self.world.close()

@@ -1,0 +1,242 @@
+"""Actor and critic networks: a CNN over the occupancy map beside an MLP over the state.
+
+Both networks see one agent's observation: ``state`` float32 (S,) and ``occupancy`` uint8
+(C, 75, 75) with 0/1 values (converted to float inside the forward, so replay stays uint8).
+The map goes through a stack of ReLU convolutions and is flattened; the state vector goes
+through one ReLU linear layer; the two are concatenated and an MLP head maps them to the output.
+
+- Actor: the head ends in 2 numbers squashed by tanh and mapped affinely onto the action box,
+  so throttle covers all of [0, 1] and steer all of [-0.6, 0.6] rad.
+- Critic Q(s, a): the action is concatenated to the state before the state MLP; the head ends
+  in one number. TorchRL's ``TD3Loss`` makes the twin critics (two parameter copies).
+
+Two presets (``NetworkConfig``). Sizes for a 75 x 75 map, C channels, state size S:
+
+``PAPER``, our reading of the size of the paper code's networks (a Nature-DQN-like encoder)::
+
+    conv 8x8 stride 4, C -> 32   75 -> 17
+    conv 4x4 stride 2, 32 -> 64  17 -> 7
+    conv 3x3 stride 1, 64 -> 64   7 -> 5     map features 64 * 5 * 5 = 1600
+    state MLP  S (+2 in the critic) -> 64
+    head       1664 -> 256 -> 256 -> 2 (actor) or 1 (critic)
+
+``LIGHT``, the CPU default, chosen by measurement (``benchmarks/update_speed.py``): a student
+TD3 update at batch 128 is about 10x cheaper than ``PAPER`` at batch 512, and the encoder still
+covers the whole 75 x 75 map::
+
+    conv 8x8 stride 4, C -> 16   75 -> 17
+    conv 4x4 stride 2, 16 -> 32  17 -> 7     map features 32 * 7 * 7 = 1568
+    state MLP  S (+2 in the critic) -> 64
+    head       1632 -> 128 -> 128 -> 2 (actor) or 1 (critic)
+
+Initialisation is PyTorch's default, drawn from the global torch RNG: the caller seeds it
+(``torch.manual_seed``) once before building, and the same seed gives the same networks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import ValueOperator
+
+from amtc.car import ACTION_HIGH, ACTION_LOW
+
+MAP_SIZE = 75
+ACTION_DIM = 2
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Layer sizes of the actor and the critic (both use the same encoder and head sizes)."""
+
+    conv_channels: tuple[int, ...]
+    kernel_sizes: tuple[int, ...]
+    strides: tuple[int, ...]
+    state_hidden: int
+    head_hidden: tuple[int, ...]
+
+    def __post_init__(self):
+        for name in ("conv_channels", "kernel_sizes", "strides", "head_hidden"):
+            values = getattr(self, name)
+            if not isinstance(values, tuple) or not all(
+                isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in values
+            ):
+                raise ValueError(f"NetworkConfig.{name} must be a tuple of positive ints, got {values!r}")
+        if not self.conv_channels:
+            raise ValueError("NetworkConfig.conv_channels must name at least one conv layer")
+        if not len(self.conv_channels) == len(self.kernel_sizes) == len(self.strides):
+            raise ValueError(
+                "NetworkConfig.conv_channels, kernel_sizes and strides must have the same length, got "
+                f"{len(self.conv_channels)}, {len(self.kernel_sizes)} and {len(self.strides)}"
+            )
+        if not (isinstance(self.state_hidden, int) and self.state_hidden > 0):
+            raise ValueError(f"NetworkConfig.state_hidden must be a positive int, got {self.state_hidden!r}")
+
+    def map_output_size(self, map_size: int = MAP_SIZE) -> int:
+        """Side of the last conv layer's output; ValueError if the stack does not fit the map."""
+        size = map_size
+        for kernel, stride in zip(self.kernel_sizes, self.strides):
+            if size < kernel:
+                raise ValueError(
+                    f"conv kernels {self.kernel_sizes} with strides {self.strides} do not fit a "
+                    f"{map_size} x {map_size} map"
+                )
+            size = (size - kernel) // stride + 1
+        return size
+
+
+PAPER = NetworkConfig(
+    conv_channels=(32, 64, 64),
+    kernel_sizes=(8, 4, 3),
+    strides=(4, 2, 1),
+    state_hidden=64,
+    head_hidden=(256, 256),
+)
+LIGHT = NetworkConfig(
+    conv_channels=(16, 32),
+    kernel_sizes=(8, 4),
+    strides=(4, 2),
+    state_hidden=64,
+    head_hidden=(128, 128),
+)
+PRESETS = {"paper": PAPER, "light": LIGHT}
+
+
+def make_action_spec(device: torch.device | str | None = None) -> Bounded:
+    """The action box [throttle in [0, 1], steer in [-0.6, 0.6]] as a TorchRL spec."""
+    return Bounded(
+        low=torch.as_tensor(ACTION_LOW),
+        high=torch.as_tensor(ACTION_HIGH),
+        shape=(ACTION_DIM,),
+        dtype=torch.float32,
+        device=device,
+    )
+
+
+def _mlp(in_features: int, hidden: tuple[int, ...], out_features: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(in_features, width), nn.ReLU()]
+        in_features = width
+    layers.append(nn.Linear(in_features, out_features))
+    return nn.Sequential(*layers)
+
+
+class MapStateEncoder(nn.Module):
+    """Features of (vector, map): conv stack over the map, one linear layer over the vector.
+
+    Accepts any leading batch dimensions (none for a single observation).
+    """
+
+    def __init__(self, *, vector_dim: int, map_channels: int, network: NetworkConfig, map_size: int = MAP_SIZE):
+        super().__init__()
+        if vector_dim <= 0 or map_channels <= 0:
+            raise ValueError(f"vector_dim and map_channels must be positive, got {vector_dim} and {map_channels}")
+        layers: list[nn.Module] = []
+        in_channels = map_channels
+        for channels, kernel, stride in zip(network.conv_channels, network.kernel_sizes, network.strides):
+            layers += [nn.Conv2d(in_channels, channels, kernel, stride), nn.ReLU()]
+            in_channels = channels
+        self.conv = nn.Sequential(*layers, nn.Flatten())
+        self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
+        self.map_channels = map_channels
+        self.map_size = map_size
+        self.out_features = in_channels * network.map_output_size(map_size) ** 2 + network.state_hidden
+
+    def forward(self, vector: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+        batch_shape = occupancy.shape[:-3]
+        maps = occupancy.reshape(-1, *occupancy.shape[-3:]).to(torch.float32)
+        map_features = self.conv(maps).reshape(*batch_shape, -1)
+        return torch.cat([map_features, self.vector(vector)], dim=-1)
+
+
+class ConvActor(nn.Module):
+    """Deterministic policy pi(state, occupancy) -> action inside the box [low, high]."""
+
+    def __init__(
+        self,
+        *,
+        state_dim: int,
+        map_channels: int,
+        network: NetworkConfig,
+        action_low: torch.Tensor,
+        action_high: torch.Tensor,
+        map_size: int = MAP_SIZE,
+    ):
+        super().__init__()
+        action_low = torch.as_tensor(action_low, dtype=torch.float32)
+        action_high = torch.as_tensor(action_high, dtype=torch.float32)
+        if action_low.shape != action_high.shape or action_low.ndim != 1 or not (action_low < action_high).all():
+            raise ValueError(f"action bounds must be 1-d with low < high, got {action_low} and {action_high}")
+        self.encoder = MapStateEncoder(
+            vector_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size
+        )
+        self.head = _mlp(self.encoder.out_features, network.head_hidden, action_low.numel())
+        self.register_buffer("action_low", action_low)
+        self.register_buffer("action_high", action_high)
+
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+        squashed = torch.tanh(self.head(self.encoder(state, occupancy)))
+        return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+
+class ConvCritic(nn.Module):
+    """Q(state, occupancy, action) -> one value, shape (..., 1)."""
+
+    def __init__(
+        self,
+        *,
+        state_dim: int,
+        map_channels: int,
+        network: NetworkConfig,
+        action_dim: int = ACTION_DIM,
+        map_size: int = MAP_SIZE,
+    ):
+        super().__init__()
+        self.encoder = MapStateEncoder(
+            vector_dim=state_dim + action_dim, map_channels=map_channels, network=network, map_size=map_size
+        )
+        self.head = _mlp(self.encoder.out_features, network.head_hidden, 1)
+
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.head(self.encoder(torch.cat([state, action], dim=-1), occupancy))
+
+
+def make_actor(
+    *,
+    state_dim: int,
+    map_channels: int,
+    network: NetworkConfig = LIGHT,
+    action_spec: Bounded | None = None,
+    device: torch.device | str | None = None,
+) -> TensorDictModule:
+    """The actor as a TensorDictModule: ["state", "occupancy"] -> ["action"]."""
+    if action_spec is None:
+        action_spec = make_action_spec()
+    module = ConvActor(
+        state_dim=state_dim,
+        map_channels=map_channels,
+        network=network,
+        action_low=action_spec.space.low.cpu(),
+        action_high=action_spec.space.high.cpu(),
+    )
+    return TensorDictModule(module, in_keys=["state", "occupancy"], out_keys=["action"]).to(device)
+
+
+def make_critic(
+    *,
+    state_dim: int,
+    map_channels: int,
+    network: NetworkConfig = LIGHT,
+    action_dim: int = ACTION_DIM,
+    device: torch.device | str | None = None,
+) -> ValueOperator:
+    """The critic as a ValueOperator: ["state", "occupancy", "action"] -> ["state_action_value"]."""
+    module = ConvCritic(state_dim=state_dim, map_channels=map_channels, network=network, action_dim=action_dim)
+    return ValueOperator(
+        module, in_keys=["state", "occupancy", "action"], out_keys=["state_action_value"]
+    ).to(device)

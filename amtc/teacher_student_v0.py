@@ -1,0 +1,480 @@
+"""
+# Teacher-Student
+
+| Import             | `from amtc import teacher_student_v0`                    |
+|--------------------|----------------------------------------------------------|
+| Actions            | Continuous                                               |
+| Parallel API       | No                                                       |
+| Agents             | `agents= ['teacher_0', ..., 'teacher_{n-1}', 'student_0']` |
+| Agents             | n_teachers + 1                                           |
+| Action Shape       | (2,)                                                     |
+| Action Values      | Box([0, -0.6], [1, 0.6])                                 |
+| Observation Shape  | Dict(state: (7,) / (9,), occupancy: (2,75,75) / (3,75,75)) |
+| Observation Values | state: bounded floats, occupancy: {0, 1}                 |
+
+The adversarial multi-teacher curriculum game (Adversarial Multi-Teacher Curriculum Design with
+Traces, 2023) over one resettable car world (:class:`amtc.world.CarWorld`). Teachers set goals
+for a goal-conditioned student by driving there; a teacher scores when the student then fails to
+reach its goal, the student scores when it succeeds.
+
+An episode is ``N * m`` trials (``N = n_teachers``, ``m = goals_per_teacher``). Trial ``k``:
+
+1. The world draws a fresh start state (car pose and, for ``layout="random"``, obstacles) from
+   its seeded generator, and the game takes an exact snapshot of it.
+2. Teacher ``k // m`` drives the car for exactly ``teacher_steps`` steps. The goal is the car's
+   position after its last action (plus a random offset if ``goal_offset`` is set).
+3. The world is restored to the exact start state, and the student drives, conditioned on the
+   goal, until it is within ``success_radius`` of the goal (checked after each of its steps) or
+   its ``student_steps`` run out.
+
+So the turn order is ``teacher_0`` x ``teacher_steps``, ``student_0`` x (1 to ``student_steps``),
+repeated ``m`` times per teacher, teachers in order (for ``n_teachers=2, goals_per_teacher=2``:
+teacher_0, teacher_0, teacher_1, teacher_1, each followed by the student).
+
+### Action Space
+
+Every agent drives the same car with ``Box([0, -0.6], [1, 0.6], (2,), float32)``: throttle in
+[0, 1] and steering angle in [-0.6, 0.6] rad (:func:`amtc.observations.action_space`). Finite
+values outside the box are clipped. NaN, inf, a shape other than (2,) or a non-numeric action
+raise ``ValueError``, and the game is left exactly as it was. An agent that is done must step
+with ``None`` (PettingZoo's dead step); anything else raises ``ValueError``.
+
+### Observation Space
+
+A dict per agent (:mod:`amtc.observations`):
+
+- Teachers (:func:`~amtc.observations.teacher_space`): ``state`` float32 (7,)
+  ``[x, y, roll/pi, pitch/pi, yaw/pi, vx, vy]`` and ``occupancy`` uint8 (2, 75, 75), a north-up
+  binary map of the arena: channels [car, obstacles].
+- Student (:func:`~amtc.observations.student_space`): ``state`` float32 (9,), the same seven
+  values then the goal ``[gx, gy]``, and ``occupancy`` uint8 (3, 75, 75): [car, obstacles, goal
+  disc of radius ``success_radius``].
+
+``observe(agent)`` is valid for every agent at every turn:
+
+- The agent whose turn it is sees the world now.
+- An agent waiting for its turn sees what it saw right after its own last action of this
+  episode (a teacher: the car where it set its goal; the student: where its last attempt ended,
+  with that attempt's goal). So the observation read right after an agent's action is always
+  the true outcome of that action, even when the game has moved on to another trial.
+- An agent that has not acted yet in this episode sees the world now; for the student that is
+  with the goal at the current trial's start position, since no goal is set yet.
+
+### Rewards
+
+Sparse: one reward per trial for each of the two players of the trial, given on the step that
+ends the trial (the student's last step). If the student succeeded, the student gets
+``student_success_reward`` (+5) and the teacher who set the goal ``teacher_success_reward``
+(-5); otherwise the student gets ``student_failure_reward`` (0) and that teacher
+``teacher_failure_reward`` (+5). ``rewards`` holds the rewards of the latest step only and is
+cleared on every step; ``last()`` returns each agent's sum since its own previous action (the
+PettingZoo ``_cumulative_rewards``). A teacher's reward thus arrives long after its last action
+of the trial: a trainer must give it to that final transition and mark it terminal.
+
+### Starting State
+
+Each trial starts from a new start state drawn by the world: the car at rest, heading uniform in
+[-pi, pi), at a point of the free space at least ``spawn_margin`` (1 m) from every wall and box;
+with ``layout="random"`` a new obstacle layout too. ``reset(seed=...)`` seeds the world's one
+generator, from which every start state and goal offset of the episode is drawn; the same seed
+and the same actions give the same episode. ``options`` is accepted and ignored.
+
+### Episode End
+
+After the student's attempt of the last trial (``N * m`` trials), every agent is terminated at
+once, so no agent is ever selected again after it is done. Terminations, not truncations: the
+episode is a fixed number of trials, and its end is the end of the game, not a time limit cut
+short (a trainer bootstraps nothing across it). Each agent then takes one dead step (``None``),
+starting with the student; after the last, ``agents`` is empty.
+
+### Arguments
+
+``` python
+teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, student_steps=375,
+                       success_radius=1.0, student_success_reward=5.0,
+                       student_failure_reward=0.0, teacher_success_reward=-5.0,
+                       teacher_failure_reward=5.0, layout="random", goal_offset=None,
+                       render_mode=None)
+```
+
+- ``n_teachers``: number of teachers N (>= 1).
+- ``goals_per_teacher``: goals m each teacher sets per episode (>= 1).
+- ``teacher_steps``: steps a teacher drives to set a goal (>= 1).
+- ``student_steps``: the most steps the student gets per goal (>= 1).
+- ``success_radius``: distance to the goal that counts as reaching it (m, > 0).
+- ``student_success_reward``, ``student_failure_reward``, ``teacher_success_reward`` (the
+  student succeeded on the teacher's goal), ``teacher_failure_reward``: finite numbers.
+- ``layout``: passed to :class:`~amtc.world.CarWorld`: ``"random"``, ``"racetrack"``,
+  ``"empty"``, a :class:`~amtc.layouts.RandomLayout` or a list of boxes.
+- ``goal_offset``: ``None`` (default) or ``(low, high)``: the goal gets ``+U(low, high)`` m on
+  each axis. The paper's public code hid an offset of ``(0.6, 0.8)``; it is off here.
+- ``render_mode``: ``None`` or ``"rgb_array"``.
+
+Invalid values raise ``ValueError`` naming the argument. ``env()`` wraps ``raw_env()`` in
+PettingZoo's ``OrderEnforcingWrapper`` only: the out-of-bounds wrappers would turn the clipping
+and ``ValueError`` contract above into assertions.
+
+### Infos
+
+Every agent gets the same info each turn, with the same keys and types from ``reset()`` on.
+They describe the turn just played (after ``reset()``, the first turn to come):
+
+- ``trial`` (int): index of the trial, 0 to ``N * m - 1``.
+- ``phase`` (int): ``0`` (``TEACHER_PHASE``) or ``1`` (``STUDENT_PHASE``).
+- ``teacher`` (int): index of the teacher of that trial (``trial // m``).
+- ``goal`` (float32 (2,)): the trial's goal; until the teacher's last step sets it, the trial's
+  start position (as in the student's observation).
+- ``phase_step`` (int): steps taken in that phase so far, this one included (0 after reset).
+- ``trial_done`` (bool): this step ended the trial.
+- ``success`` (bool): the student reached the goal (False unless ``trial_done``).
+- ``distance`` (float): the student's final distance to the goal in m (0.0 unless
+  ``trial_done``).
+
+### Trainer access
+
+Public read-only properties of the raw env describe the game now (a fast trainer adapter can
+read them instead of infos): ``trial``, ``phase``, ``teacher_index`` (the teacher of the
+current trial), ``goal`` (``(x, y)``, ``None`` until set), ``start_position``,
+``teacher_path`` and ``student_path`` (tuples of ``(x, y)`` of the current trial, each starting
+at the start position), ``n_trials``, and ``world`` (the :class:`~amtc.world.CarWorld`). Once a
+trial ends they describe the next one; after the episode's end, the last one.
+
+### Version History
+
+* v0: Initial release (amtc 0.1.0).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from pettingzoo import AECEnv
+from pettingzoo.utils import wrappers
+
+from amtc.observations import (
+    action_space,
+    student_observation,
+    student_space,
+    teacher_observation,
+    teacher_space,
+)
+from amtc.rendering import STUDENT_PATH, TEACHER_PATH, draw_top_down
+from amtc.world import CarWorld, resolve_layout
+
+logger = logging.getLogger(__name__)
+
+TEACHER_PHASE = 0
+STUDENT_PHASE = 1
+STUDENT = "student_0"
+RENDER_MODES = ("rgb_array",)
+
+
+def env(**kwargs: Any) -> AECEnv:
+    """The game wrapped in PettingZoo's order-enforcing wrapper (the usual way to use it)."""
+    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
+
+
+def _positive_int(name: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _finite(name: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{name} must be a finite number, got {value!r}") from error
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return number
+
+
+def _goal_offset(value: Any) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        low, high = value
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"goal_offset must be None or a (low, high) pair, got {value!r}") from error
+    low, high = _finite("goal_offset low", low), _finite("goal_offset high", high)
+    if low > high:
+        raise ValueError(f"goal_offset must have low <= high, got {value!r}")
+    return low, high
+
+
+class raw_env(AECEnv):
+    """The teacher-student game; see the module docstring for its rules."""
+
+    metadata = {
+        "name": "teacher_student_v0",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 30,
+        "is_parallelizable": False,
+    }
+
+    def __init__(
+        self,
+        n_teachers: int = 1,
+        goals_per_teacher: int = 4,
+        teacher_steps: int = 250,
+        student_steps: int = 375,
+        success_radius: float = 1.0,
+        student_success_reward: float = 5.0,
+        student_failure_reward: float = 0.0,
+        teacher_success_reward: float = -5.0,
+        teacher_failure_reward: float = 5.0,
+        layout: Any = "random",
+        goal_offset: tuple[float, float] | None = None,
+        render_mode: str | None = None,
+    ):
+        super().__init__()
+        self.n_teachers = _positive_int("n_teachers", n_teachers)
+        self.goals_per_teacher = _positive_int("goals_per_teacher", goals_per_teacher)
+        self.teacher_steps = _positive_int("teacher_steps", teacher_steps)
+        self.student_steps = _positive_int("student_steps", student_steps)
+        self.success_radius = _finite("success_radius", success_radius)
+        if self.success_radius <= 0:
+            raise ValueError(f"success_radius must be > 0, got {success_radius!r}")
+        self.student_success_reward = _finite("student_success_reward", student_success_reward)
+        self.student_failure_reward = _finite("student_failure_reward", student_failure_reward)
+        self.teacher_success_reward = _finite("teacher_success_reward", teacher_success_reward)
+        self.teacher_failure_reward = _finite("teacher_failure_reward", teacher_failure_reward)
+        self.goal_offset = _goal_offset(goal_offset)
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        self.render_mode = render_mode
+        try:
+            resolve_layout(layout)
+        except ValueError as error:
+            raise ValueError(f"layout: {error}") from error
+
+        self.teachers = [f"teacher_{i}" for i in range(self.n_teachers)]
+        self.possible_agents = [*self.teachers, STUDENT]
+        self._known_agents = frozenset(self.possible_agents)
+        self.observation_spaces = {
+            agent: (student_space() if agent == STUDENT else teacher_space())
+            for agent in self.possible_agents
+        }
+        self.action_spaces = {agent: action_space() for agent in self.possible_agents}
+        self.agents: list[str] = []
+        self.world = CarWorld(layout=layout)
+
+    # Spaces ----------------------------------------------------------------------------------
+
+    def observation_space(self, agent: str):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str):
+        return self.action_spaces[agent]
+
+    # Trainer access --------------------------------------------------------------------------
+
+    @property
+    def n_trials(self) -> int:
+        """Trials per episode: ``n_teachers * goals_per_teacher``."""
+        return self.n_teachers * self.goals_per_teacher
+
+    @property
+    def trial(self) -> int:
+        return self._trial
+
+    @property
+    def phase(self) -> int:
+        """``TEACHER_PHASE`` (0) or ``STUDENT_PHASE`` (1)."""
+        return self._phase
+
+    @property
+    def teacher_index(self) -> int:
+        """Index of the teacher who sets the current trial's goal."""
+        return self._teacher_index
+
+    @property
+    def goal(self) -> tuple[float, float] | None:
+        """The current trial's goal, ``None`` until its teacher has set it."""
+        return self._goal
+
+    @property
+    def start_position(self) -> tuple[float, float]:
+        return self._start_position
+
+    @property
+    def teacher_path(self) -> tuple[tuple[float, float], ...]:
+        """Car positions of the current trial's teacher so far, from the start position."""
+        if self._phase == TEACHER_PHASE:
+            return tuple(self.world.path)
+        return self._teacher_path
+
+    @property
+    def student_path(self) -> tuple[tuple[float, float], ...]:
+        """Car positions of the student in the current trial, empty before it has started."""
+        if self._phase == STUDENT_PHASE:
+            return tuple(self.world.path)
+        return ()
+
+    # Episode ---------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        self.world.reset(seed=seed)
+        self.agents = list(self.possible_agents)
+        self.rewards = {agent: 0.0 for agent in self.agents}
+        self._cumulative_rewards = {agent: 0.0 for agent in self.agents}
+        self.terminations = {agent: False for agent in self.agents}
+        self.truncations = {agent: False for agent in self.agents}
+        self._frozen: dict[str, dict[str, np.ndarray]] = {}
+        self._goal_parts: tuple[tuple[float, float], np.ndarray, np.ndarray] | None = None
+        self._episode_over = False
+        self._begin_trial(0)
+        self._set_infos(self._turn_info())
+
+    def _begin_trial(self, trial: int) -> None:
+        """Play ``trial`` from the world's current state, which becomes its exact start."""
+        self._start = self.world.snapshot()
+        self._start_position = self.world.position
+        self._trial = trial
+        self._teacher_index = trial // self.goals_per_teacher
+        self._phase = TEACHER_PHASE
+        self._phase_step = 0
+        self._goal: tuple[float, float] | None = None
+        self._teacher_path: tuple[tuple[float, float], ...] = ()
+        self.agent_selection = self.teachers[self._teacher_index]
+
+    def step(self, action) -> None:
+        if not self.agents:
+            raise RuntimeError("every agent is done: call reset() to play again")
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
+        self.world.step(action)  # validates the action before anything changes
+        self._cumulative_rewards[agent] = 0.0
+        self._clear_rewards()
+        self._phase_step += 1
+        if self._phase == TEACHER_PHASE:
+            info = self._teacher_moved(agent)
+        else:
+            info = self._student_moved()
+        self._set_infos(info)
+        self._accumulate_rewards()
+
+    def _teacher_moved(self, teacher: str) -> dict[str, Any]:
+        """After a teacher's step: on its last one, set the goal and hand the start to the student."""
+        if self._phase_step < self.teacher_steps:
+            return self._turn_info()
+        self._frozen[teacher] = teacher_observation(self.world)
+        self._teacher_path = tuple(self.world.path)
+        x, y = self.world.position
+        if self.goal_offset is not None:
+            dx, dy = self.world.rng.uniform(*self.goal_offset, size=2)
+            x, y = x + float(dx), y + float(dy)
+        self._goal = (x, y)
+        info = self._turn_info()
+        self.world.restore(self._start)
+        self._phase = STUDENT_PHASE
+        self._phase_step = 0
+        self.agent_selection = STUDENT
+        return info
+
+    def _student_moved(self) -> dict[str, Any]:
+        """After a student's step: end the trial on success or when its steps run out."""
+        x, y = self.world.position
+        gx, gy = self._goal
+        distance = math.hypot(x - gx, y - gy)
+        success = distance <= self.success_radius
+        if not success and self._phase_step < self.student_steps:
+            return self._turn_info()
+        info = self._turn_info(trial_done=True, success=success, distance=distance)
+        teacher = self.teachers[self._teacher_index]
+        if success:
+            self.rewards[STUDENT] = self.student_success_reward
+            self.rewards[teacher] = self.teacher_success_reward
+        else:
+            self.rewards[STUDENT] = self.student_failure_reward
+            self.rewards[teacher] = self.teacher_failure_reward
+        self._frozen[STUDENT] = self._student_view()
+        if self._trial + 1 < self.n_trials:
+            self.world.reset()
+            self._begin_trial(self._trial + 1)
+        else:
+            self._episode_over = True
+            for agent in self.agents:
+                self.terminations[agent] = True
+        return info
+
+    def _turn_info(self, trial_done: bool = False, success: bool = False, distance: float = 0.0):
+        goal = self._start_position if self._goal is None else self._goal
+        return {
+            "trial": self._trial,
+            "phase": self._phase,
+            "teacher": self._teacher_index,
+            "goal": np.array(goal, dtype=np.float32),
+            "phase_step": self._phase_step,
+            "trial_done": bool(trial_done),
+            "success": bool(success),
+            "distance": float(distance),
+        }
+
+    def _set_infos(self, info: dict[str, Any]) -> None:
+        self.infos = {
+            agent: {**info, "goal": info["goal"].copy()} for agent in self.agents
+        }
+
+    # Observations and rendering --------------------------------------------------------------
+
+    def observe(self, agent: str) -> dict[str, np.ndarray]:
+        if agent not in self._known_agents:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        acting = agent == self.agent_selection and not self._episode_over
+        frozen = None if acting else self._frozen.get(agent)
+        if frozen is not None:
+            return {key: value.copy() for key, value in frozen.items()}
+        if agent == STUDENT:
+            return self._student_view()
+        return teacher_observation(self.world)
+
+    def _student_view(self) -> dict[str, np.ndarray]:
+        """``student_observation`` of the world now, its goal parts drawn once per goal.
+
+        The goal disc costs more than the rest of the observation, and the goal is fixed for a
+        whole attempt, so the goal's state values and channel are kept from the first call for
+        that goal and joined to the teacher's view (the student's first seven state values and
+        first two channels) on later calls: the same arrays, at a fraction of the cost.
+        """
+        goal = self._start_position if self._goal is None else self._goal
+        if self._goal_parts is None or self._goal_parts[0] != goal:
+            view = student_observation(self.world, goal, self.success_radius)
+            self._goal_parts = (goal, view["state"][7:].copy(), view["occupancy"][2:].copy())
+            return view
+        _, goal_state, goal_channel = self._goal_parts
+        view = teacher_observation(self.world)
+        return {
+            "state": np.concatenate((view["state"], goal_state)),
+            "occupancy": np.concatenate((view["occupancy"], goal_channel)),
+        }
+
+    def render(self) -> np.ndarray | None:
+        """An RGB picture (480, 480, 3) of the current trial: start, goal, both paths, the car."""
+        if self.render_mode is None:
+            logger.warning("render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        x, y, _, _, yaw, _, _ = self.world.state()
+        return draw_top_down(
+            self.world.layout,
+            car_pose=(float(x), float(y), float(yaw) * math.pi),
+            goal=self._goal,
+            goal_radius=self.success_radius,
+            start=self._start_position,
+            paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)),
+        )
+
+    def close(self) -> None:
+        """Free the physics client; safe to call more than once."""
+        self.world.close()
+
+
+__all__ = ["env", "raw_env", "TEACHER_PHASE", "STUDENT_PHASE"]

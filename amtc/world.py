@@ -1,0 +1,348 @@
+"""The resettable PyBullet car world: arena, car, obstacle layouts, exact snapshots, observations.
+
+No agents and no rewards live here; the games in :mod:`amtc.goal_env` and
+:mod:`amtc.teacher_student_v0` are built on top of it.
+
+- Physics: one PyBullet DIRECT client per instance, every call with its ``physicsClientId``, so
+  many worlds can share a process. Gravity -10 m/s², time step 1/30 s, one physics step per
+  :meth:`CarWorld.step`.
+- Arena: a floor and four walls around the free space ``|x|, |y| < 11`` m.
+- Obstacles: static axis-aligned boxes (mass 0). The bodies are made once and reused; a new
+  layout moves them, and boxes a layout does not use are parked below the floor.
+- Layouts (``layout=``): ``"random"`` (:class:`~amtc.layouts.RandomLayout` defaults: five
+  2 x 2 m boxes, redrawn at every reset), a :class:`~amtc.layouts.RandomLayout` of your own,
+  ``"racetrack"`` (a fixed loop, held out for evaluation), ``"empty"``, or a list of boxes.
+- Reset: the car is set at rest on the floor at a point of the free space at least
+  ``spawn_margin`` from every wall and box, heading uniform in [-pi, pi).
+- Snapshots: :meth:`CarWorld.snapshot` captures the whole physical state (PyBullet's
+  ``saveState``) and the layout; :meth:`CarWorld.restore` puts it back, after which the same
+  actions replay bit-identically. The car's controller keeps no state of its own.
+- Observations: :meth:`CarWorld.state` and :meth:`CarWorld.occupancy` (see :mod:`amtc.raster`).
+- Randomness: one ``numpy.random.Generator``, seeded through ``reset(seed=...)``.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+import pybullet as p
+
+from amtc import layouts, raster
+from amtc.car import Car, check_action, load_data_path
+from amtc.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
+from amtc.rendering import STUDENT_PATH, draw_top_down
+
+GRAVITY = -10.0
+TIME_STEP = 1.0 / 30.0
+BOX_HEIGHT = 1.0
+_PARKED = (0.0, 0.0, -10.0)
+
+LAYOUT_NAMES = ("random", "racetrack", "empty")
+
+
+def resolve_layout(spec: Any) -> RandomLayout | Layout:
+    """A layout name, a :class:`RandomLayout` or a list of boxes, as a sampler or a fixed layout."""
+    if isinstance(spec, RandomLayout):
+        return spec
+    if isinstance(spec, str):
+        if spec == "random":
+            return RandomLayout()
+        if spec == "racetrack":
+            return layouts.racetrack()
+        if spec == "empty":
+            return layouts.EMPTY
+        raise ValueError(f"layout must be one of {LAYOUT_NAMES}, a RandomLayout or boxes; got {spec!r}")
+    try:
+        return layouts.as_layout(spec)
+    except TypeError as error:
+        raise ValueError(f"layout must be a name, a RandomLayout or boxes; got {spec!r}") from error
+
+
+@dataclass
+class Snapshot:
+    """A captured world state; hand it to :meth:`CarWorld.restore` of the world that made it."""
+
+    state_id: int
+    layout: Layout
+    path: list[tuple[float, float]]
+    steps: int
+    owner: int
+    generation: int
+
+
+def _remove_state(client: int, state_id: int, alive: list[bool]) -> None:
+    if alive[0]:
+        p.removeState(state_id, physicsClientId=client)
+
+
+class CarWorld:
+    """A PyBullet arena with one car and static box obstacles."""
+
+    def __init__(self, layout: Any = "random", spawn_margin: float = 1.0, seed: int | None = None):
+        if not 0.5 <= spawn_margin < ARENA_HALF:
+            raise ValueError(f"spawn_margin must be in [0.5, {ARENA_HALF}), got {spawn_margin}")
+        self.layout_source = resolve_layout(layout)
+        self.spawn_margin = float(spawn_margin)
+        self.rng = np.random.default_rng(seed)
+        self.client = p.connect(p.DIRECT)
+        self._alive = [True]
+        load_data_path(self.client)
+        p.setGravity(0, 0, GRAVITY, physicsClientId=self.client)
+        p.setTimeStep(TIME_STEP, physicsClientId=self.client)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=self.client)
+        p.loadURDF("plane.urdf", physicsClientId=self.client)
+        self._build_walls()
+        self._boxes: dict[tuple[float, float], list[int]] = {}
+        self.car = Car(self.client)
+        self._base_state: int | None = None
+        self._generation = 0
+        self.layout: Layout = ()
+        self._obstacles = raster.obstacle_map(self.layout)
+        self.path: list[tuple[float, float]] = []
+        self.steps = 0
+        source = self.layout_source
+        if isinstance(source, RandomLayout):
+            self._ensure_bodies((Box(0.0, 0.0, source.size, source.size),) * source.n_boxes)
+        else:
+            self._ensure_bodies(source)
+        self.reset()
+
+    # Construction ---------------------------------------------------------------------------
+
+    def _static_box(self, half_x: float, half_y: float, half_z: float, position) -> int:
+        extents = [half_x, half_y, half_z]
+        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=extents, physicsClientId=self.client)
+        visual = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=extents, rgbaColor=[0.5, 0.5, 0.55, 1], physicsClientId=self.client
+        )
+        return p.createMultiBody(
+            baseMass=0,
+            baseCollisionShapeIndex=collision,
+            baseVisualShapeIndex=visual,
+            basePosition=position,
+            physicsClientId=self.client,
+        )
+
+    def _build_walls(self) -> None:
+        half = WALL_THICKNESS / 2
+        length = ARENA_HALF + WALL_THICKNESS
+        centre = ARENA_HALF + half
+        for x, y, hx, hy in (
+            (centre, 0, half, length),
+            (-centre, 0, half, length),
+            (0, centre, length, half),
+            (0, -centre, length, half),
+        ):
+            self._static_box(hx, hy, BOX_HEIGHT / 2, [x, y, BOX_HEIGHT / 2])
+
+    def _ensure_bodies(self, layout: Layout) -> None:
+        """Make the box bodies ``layout`` needs; a world whose body set grew saves a new base.
+
+        PyBullet restores a state only into the same set of bodies, so snapshots taken before the
+        set grew can no longer be restored (:meth:`restore` says so).
+        """
+        needed: dict[tuple[float, float], int] = {}
+        for box in layout:
+            key = (box.size_x, box.size_y)
+            needed[key] = needed.get(key, 0) + 1
+        grew = False
+        for key, count in needed.items():
+            pool = self._boxes.setdefault(key, [])
+            while len(pool) < count:
+                pool.append(self._static_box(key[0] / 2, key[1] / 2, BOX_HEIGHT / 2, _PARKED))
+                grew = True
+        if grew or self._base_state is None:
+            self._save_base()
+
+    def _save_base(self) -> None:
+        """The state every reset starts from: boxes parked, the car settled at the origin."""
+        if self._base_state is not None:
+            p.removeState(self._base_state, physicsClientId=self.client)
+        for pool in self._boxes.values():
+            for body in pool:
+                p.resetBasePositionAndOrientation(body, _PARKED, [0, 0, 0, 1], physicsClientId=self.client)
+        self.layout = ()
+        self.car.place(0.0, 0.0, 0.0)
+        self._base_state = p.saveState(physicsClientId=self.client)
+        self._generation += 1
+
+    def _place_layout(self, layout: Layout) -> None:
+        """Move the box bodies to ``layout`` and park the rest (bodies must exist)."""
+        used: dict[tuple[float, float], int] = {}
+        for box in layout:
+            key = (box.size_x, box.size_y)
+            index = used.get(key, 0)
+            p.resetBasePositionAndOrientation(
+                self._boxes[key][index], [box.x, box.y, BOX_HEIGHT / 2], [0, 0, 0, 1],
+                physicsClientId=self.client,
+            )
+            used[key] = index + 1
+        for key, pool in self._boxes.items():
+            for body in pool[used.get(key, 0):]:
+                p.resetBasePositionAndOrientation(body, _PARKED, [0, 0, 0, 1], physicsClientId=self.client)
+        if layout != self.layout:
+            self.layout = layout
+            self._obstacles = raster.obstacle_map(layout)
+
+    def _next_layout(self) -> Layout:
+        if isinstance(self.layout_source, RandomLayout):
+            return self.layout_source.sample(self.rng)
+        return self.layout_source
+
+    # Episode ---------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        """Start afresh: a new layout (from the sampler) and a new spawn, the car at rest.
+
+        ``options`` may hold ``layout`` (boxes, replacing the sampler for this reset) and ``pose``
+        ``(x, y, yaw)`` (checked to be in free space with ``spawn_margin``).
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        options = dict(options or {})
+        unknown = set(options) - {"layout", "pose"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['layout', 'pose']")
+        self._check_alive()
+        layout = resolve_layout(options["layout"]) if "layout" in options else self._next_layout()
+        if isinstance(layout, RandomLayout):
+            layout = layout.sample(self.rng)
+        if "pose" in options:
+            x, y, yaw = self._check_pose(options["pose"], layout)
+        else:
+            x, y = layouts.sample_free_point(layout, self.rng, self.spawn_margin)
+            yaw = float(self.rng.uniform(-math.pi, math.pi))
+        self._ensure_bodies(layout)
+        p.restoreState(self._base_state, physicsClientId=self.client)
+        self._place_layout(layout)
+        self.car.place(x, y, yaw)
+        self._refresh()
+        self.path = [(x, y)]
+        self.steps = 0
+
+    def _check_pose(self, pose: Sequence[float], layout: Layout) -> tuple[float, float, float]:
+        try:
+            x, y, yaw = (float(v) for v in pose)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"pose must be (x, y, yaw), got {pose!r}") from error
+        if not all(math.isfinite(v) for v in (x, y, yaw)):
+            raise ValueError(f"pose must be finite, got {pose!r}")
+        if layouts.clearance(layout, x, y) < self.spawn_margin:
+            raise ValueError(
+                f"pose ({x}, {y}) is not in free space with spawn_margin {self.spawn_margin} m"
+            )
+        return x, y, yaw
+
+    def step(self, action) -> np.ndarray:
+        """Apply [throttle, steer] for one physics step; returns the action as clipped."""
+        self._check_alive()
+        clipped = check_action(action)
+        self.car.apply(clipped)
+        p.stepSimulation(physicsClientId=self.client)
+        self._refresh()
+        self.steps += 1
+        self.path.append(self.position)
+        return clipped
+
+    def _refresh(self) -> None:
+        """Read the car's pose once per state change; the observations are built from it."""
+        self._pose = self.car.pose()
+        self._car_channel: np.ndarray | None = None
+
+    # Snapshots -------------------------------------------------------------------------------
+
+    def snapshot(self) -> Snapshot:
+        """Capture the full state; it is freed when the snapshot is garbage-collected."""
+        self._check_alive()
+        state_id = p.saveState(physicsClientId=self.client)
+        snap = Snapshot(state_id, self.layout, list(self.path), self.steps, id(self), self._generation)
+        weakref.finalize(snap, _remove_state, self.client, state_id, self._alive)
+        return snap
+
+    def restore(self, snapshot: Snapshot) -> None:
+        """Put back a state captured by :meth:`snapshot` of this world."""
+        self._check_alive()
+        if snapshot.owner != id(self):
+            raise ValueError("snapshot was taken from another world")
+        if snapshot.generation != self._generation:
+            raise ValueError("snapshot predates new obstacle bodies in this world; take a new one")
+        p.restoreState(snapshot.state_id, physicsClientId=self.client)
+        self._place_layout(snapshot.layout)
+        self._refresh()
+        self.path = list(snapshot.path)
+        self.steps = snapshot.steps
+
+    # Observations ----------------------------------------------------------------------------
+
+    @property
+    def position(self) -> tuple[float, float]:
+        """The car's (x, y): the middle of its rear axle."""
+        return self._pose[0], self._pose[1]
+
+    def state(self) -> np.ndarray:
+        """float32 [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy] (m, m/s)."""
+        x, y, roll, pitch, yaw, vx, vy = self._pose
+        return np.array(
+            [x, y, roll / math.pi, pitch / math.pi, yaw / math.pi, vx, vy], dtype=np.float32
+        )
+
+    def occupancy(self, goal: tuple[float, float] | None = None, goal_radius: float = 1.0) -> np.ndarray:
+        """uint8 (2, 75, 75) [car, obstacles], or (3, 75, 75) [car, obstacles, goal] with a goal."""
+        if self._car_channel is None:
+            x, y, _, _, yaw, _, _ = self._pose
+            self._car_channel = np.zeros((raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
+            raster.draw_car(self._car_channel, x, y, yaw)
+        channels = 2 if goal is None else 3
+        grid = np.empty((channels, raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
+        grid[0] = self._car_channel
+        grid[1] = self._obstacles
+        if goal is not None:
+            grid[2] = 0
+            raster.draw_disc(grid[2], goal[0], goal[1], goal_radius)
+        return grid
+
+    def clearance(self, x: float, y: float) -> float:
+        """Distance from a point to the nearest wall or box of the current layout."""
+        return layouts.clearance(self.layout, x, y)
+
+    def sample_free_point(self, margin: float) -> tuple[float, float]:
+        """A point of the current layout's free space, ``margin`` clear, from the world's rng."""
+        return layouts.sample_free_point(self.layout, self.rng, margin)
+
+    def render(
+        self,
+        goal: tuple[float, float] | None = None,
+        paths: Sequence[tuple[Sequence[tuple[float, float]], tuple[int, int, int]]] | None = None,
+    ) -> np.ndarray:
+        """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far."""
+        x, y, _, _, yaw, _, _ = self._pose
+        if paths is None:
+            paths = [(self.path, STUDENT_PATH)]
+        return draw_top_down(
+            self.layout, car_pose=(x, y, yaw), goal=goal, start=self.path[0], paths=paths
+        )
+
+    # Lifetime --------------------------------------------------------------------------------
+
+    def _check_alive(self) -> None:
+        if not self._alive[0]:
+            raise RuntimeError("this CarWorld is closed")
+
+    def close(self) -> None:
+        """Disconnect the physics client; safe to call more than once."""
+        if self._alive[0]:
+            self._alive[0] = False
+            p.disconnect(physicsClientId=self.client)
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+__all__ = ["CarWorld", "Snapshot", "Box", "RandomLayout", "resolve_layout"]

@@ -1,0 +1,18 @@
+# Paper run: 1 teacher x 4 goals, behaviour cloning of the teacher's policy (beta 1). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+episodes: 10000
+game:
+  n_teachers: 1
+  goals_per_teacher: 4
+  teacher_steps: 250
+  student_steps: 375
+  layout: random
+network:
+  preset: paper
+td3:
+  batch_size: 512
+  buffer_size: 5000
+bc:
+  weight: 1.0
+  target: policy
+eval:
+  max_steps: 375

@@ -1,0 +1,19 @@
+# Paper run: no-curriculum baseline, the student alone on 4 random free-space goals an episode (no teacher, so no BC). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+episodes: 10000
+game:
+  n_teachers: 1
+  goals_per_teacher: 4
+  teacher_steps: 250
+  student_steps: 375
+  layout: random
+  curriculum: none
+network:
+  preset: paper
+td3:
+  batch_size: 512
+  buffer_size: 5000
+bc:
+  weight: 0.0
+  target: policy
+eval:
+  max_steps: 375

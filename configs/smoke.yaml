@@ -1,0 +1,21 @@
+# Smoke test: every code path of training (warm-up, updates, evaluation, checkpoint) in under a minute on 2 CPU cores; not meant to learn.
+episodes: 4
+game:
+  teacher_steps: 20
+  student_steps: 30
+collector:
+  num_envs: 2
+  warmup_episodes: 1
+network:
+  preset: light
+td3:
+  batch_size: 32
+  buffer_size: 1000
+eval:
+  every_episodes: 1
+  train_goals: 4
+  racetrack_goals: 2
+  max_steps: 30
+log:
+  checkpoint_every_episodes: 1
+  progress_bar: false

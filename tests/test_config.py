@@ -1,0 +1,254 @@
+"""The typed config: defaults, presets, overrides, and errors that name the key or file."""
+
+import dataclasses
+import re
+import warnings
+
+import pytest
+import torch
+
+from amtc.config import (
+    CONFIG_DIR,
+    CONFIG_VERSION,
+    Config,
+    ConfigError,
+    TD3Config,
+    config_from_dict,
+    config_to_dict,
+    load_config,
+    read_config,
+    resolve_device,
+    save_config,
+)
+
+PRESETS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
+PAPER_PRESETS = ["1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc", "random-teacher", "trace-bc"]
+
+
+def test_defaults_are_the_papers_hyper_parameters():
+    config = Config()
+    assert config.version == CONFIG_VERSION
+    assert (config.td3.gamma, config.td3.tau, config.td3.lr) == (0.99, 0.005, 3e-4)
+    assert (config.td3.policy_noise, config.td3.noise_clip, config.td3.policy_delay) == (0.1, 0.2, 2)
+    assert (config.td3.batch_size, config.td3.buffer_size) == (512, 5000)
+    assert (config.game.teacher_steps, config.game.student_steps, config.game.success_radius) == (250, 375, 1.0)
+    assert config.game.goal_offset is None
+    assert config.game.goals_per_episode == 4
+
+
+def test_all_expected_presets_exist_and_load():
+    assert {"default", "smoke", *PAPER_PRESETS} <= set(PRESETS)
+    for name in PRESETS:
+        config = load_config(name)
+        assert isinstance(config, Config)
+        assert load_config(CONFIG_DIR / f"{name}.yaml") == config
+        first_line = (CONFIG_DIR / f"{name}.yaml").read_text().splitlines()[0]
+        assert first_line.startswith("# "), f"{name}.yaml must start with a comment line"
+
+
+def test_paper_presets_define_the_paper_runs():
+    shapes = {name: load_config(name) for name in PAPER_PRESETS}
+    team = {name: (c.game.n_teachers, c.game.goals_per_teacher) for name, c in shapes.items()}
+    assert team == {
+        "1-teacher": (1, 4),
+        "2-teacher": (2, 2),
+        "4-teacher": (4, 1),
+        "no-curriculum": (1, 4),
+        "no-bc": (1, 4),
+        "random-teacher": (1, 4),
+        "trace-bc": (1, 4),
+    }
+    for config in shapes.values():
+        assert config.network.preset == "paper"
+        assert (config.td3.batch_size, config.td3.buffer_size) == (512, 5000)
+        assert (config.game.teacher_steps, config.game.student_steps) == (250, 375)
+        assert config.game.goals_per_episode == 4
+    assert shapes["no-curriculum"].game.curriculum == "none"
+    assert shapes["random-teacher"].game.curriculum == "random"
+    assert shapes["random-teacher"].bc.weight > 0
+    assert shapes["no-bc"].bc.weight == 0
+    assert shapes["trace-bc"].bc.target == "trace"
+    assert shapes["1-teacher"].bc.target == "policy"
+
+
+def test_none_loads_the_default_preset():
+    assert load_config(None) == load_config("default")
+    assert load_config(None) != Config()
+
+
+def test_overrides_set_typed_values():
+    config = load_config(
+        "smoke",
+        ["td3.lr=1e-3", "game.goal_offset=[0.6,0.8]", "bc.target=trace", "seed=7",
+         "log.tensorboard=false", "env_steps=1000", "game.success_radius=2"],
+    )
+    assert config.td3.lr == 1e-3 and isinstance(config.td3.lr, float)
+    assert config.game.goal_offset == (0.6, 0.8)
+    assert config.bc.target == "trace"
+    assert config.seed == 7
+    assert config.log.tensorboard is False
+    assert config.env_steps == 1000
+    assert config.game.success_radius == 2.0 and isinstance(config.game.success_radius, float)
+    assert load_config("smoke", ["env_steps=1000", "env_steps=null"]).env_steps is None
+
+
+def test_overrides_win_over_the_preset_and_keep_its_other_keys():
+    smoke = load_config("smoke")
+    config = load_config("smoke", ["td3.batch_size=16"])
+    assert config.td3.batch_size == 16
+    assert config == dataclasses.replace(smoke, td3=dataclasses.replace(smoke.td3, batch_size=16))
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("td3.batch_size=1.5", "td3.batch_size"),
+        ("td3.batch_size=abc", "td3.batch_size"),
+        ("td3.batch_size=true", "td3.batch_size"),
+        ("td3.batch_size=-3", "td3.batch_size"),
+        ("log.tensorboard=yes", "log.tensorboard"),
+        ("log.tensorboard=1", "log.tensorboard"),
+        ("td3.lr=fast", "td3.lr"),
+        ("td3.gamma=1.5", "td3.gamma"),
+        ("game.goal_offset=[0.8,0.6]", "game.goal_offset"),
+        ("game.goal_offset=[0.6]", "game.goal_offset"),
+        ("game.goal_offset=[0.6,x]", "game.goal_offset[1]"),
+        ("game.layout=maze", "game.layout"),
+        ("game.curriculum=teacher", "game.curriculum"),
+        ("bc.target=trajectory", "bc.target"),
+        ("network.preset=huge", "network.preset"),
+        ("network.head=[64,0]", "network.head"),
+        ("device=tpu", "device"),
+        ("episodes=0", "episodes"),
+        ("game.n_teachers=null", "game.n_teachers"),
+        ("td3.buffer_size=16", "td3.buffer_size"),
+    ],
+)
+def test_bad_override_values_name_the_key(override, key):
+    with pytest.raises(ValueError, match="^" + re.escape(key) + " "):
+        load_config("smoke", [override])
+
+
+def test_cross_field_errors_name_both_keys():
+    with pytest.raises(ConfigError, match="td3.buffer_size.*td3.batch_size"):
+        TD3Config(batch_size=64, buffer_size=32)
+    with pytest.raises(ConfigError, match="bc.weight.*game.curriculum"):
+        load_config("1-teacher", ["game.curriculum=none"])
+    assert load_config("1-teacher", ["game.curriculum=none", "bc.weight=0"]).game.curriculum == "none"
+    with pytest.raises(ConfigError, match="network.conv_channels has 2.*network.kernels has 3"):
+        load_config("smoke", ["network.conv_channels=[8,16]", "network.kernels=[3,3,3]"])
+
+
+@pytest.mark.parametrize(
+    "override, named",
+    [
+        ("td3.lrr=1", "'td3.lrr'"),
+        ("seeds=1", "'seeds'"),
+        ("trainer.lr=1", "'trainer'"),
+        ("td3.lr.x=1", "'td3.lr.x'"),
+    ],
+)
+def test_unknown_override_keys_are_named_with_the_valid_keys(override, named):
+    with pytest.raises(ConfigError, match=named) as err:
+        load_config("smoke", [override])
+    assert "valid keys" in str(err.value)
+    if override.startswith("td3."):
+        assert "batch_size" in str(err.value)
+
+
+def test_malformed_overrides():
+    with pytest.raises(ConfigError, match="dotted.key=value"):
+        load_config("smoke", ["td3.lr"])
+    with pytest.raises(ConfigError, match="td3 is a section"):
+        load_config("smoke", ["td3=1"])
+    with pytest.raises(ConfigError, match="seed is not a section"):
+        load_config("smoke", ["seed.x=1"])
+    with pytest.raises(TypeError):
+        load_config("smoke", "td3.lr=1")
+
+
+def test_unknown_keys_in_yaml_name_the_key_and_the_file(tmp_path):
+    top = tmp_path / "top.yaml"
+    top.write_text("episodes: 3\nepisdes: 4\n")
+    with pytest.raises(ConfigError, match=r"top\.yaml.*'episdes'.*valid keys.*episodes"):
+        load_config(top)
+    nested = tmp_path / "nested.yaml"
+    nested.write_text("td3:\n  batch_size: 8\n  bach_size: 8\n")
+    with pytest.raises(ConfigError, match=r"nested\.yaml.*'td3\.bach_size'.*valid keys.*batch_size"):
+        load_config(nested)
+
+
+def test_bad_value_in_yaml_names_the_key(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("game:\n  n_teachers: 0\n")
+    with pytest.raises(ConfigError, match=r"bad\.yaml.*game\.n_teachers must be positive"):
+        load_config(path)
+    path.write_text("td3: 3\n")
+    with pytest.raises(ConfigError, match="td3 is a section"):
+        load_config(path)
+    path.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(path)
+
+
+def test_yaml_reads_exponent_floats(tmp_path):
+    path = tmp_path / "lr.yaml"
+    path.write_text("td3:\n  lr: 1e-4\n  tau: 5E-3\n")
+    config = load_config(path)
+    assert (config.td3.lr, config.td3.tau) == (1e-4, 5e-3)
+
+
+def test_unparsable_yaml_names_the_file_and_line(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("seed: 1\ntd3:\n  lr: [1, 2\n  tau: 0.1\nepisodes: 2\n")
+    with pytest.raises(ConfigError, match=r"broken\.yaml, line \d+: not valid YAML"):
+        load_config(path)
+
+
+def test_missing_file_names_the_path(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+        load_config(tmp_path / "nope.yaml")
+    with pytest.raises(FileNotFoundError, match="no-such-preset.*presets by name.*smoke"):
+        load_config("no-such-preset")
+
+
+def test_other_config_version_is_an_error_naming_both(tmp_path):
+    path = tmp_path / "v2.yaml"
+    path.write_text("version: 2\n")
+    with pytest.raises(ConfigError, match=f"version 2 .*version {CONFIG_VERSION}"):
+        load_config(path)
+    with pytest.raises(ConfigError, match=f"version 2 .*version {CONFIG_VERSION}"):
+        config_from_dict({"version": 2})
+    with pytest.raises(ConfigError, match="version"):
+        load_config("smoke", ["version=2"])
+
+
+def test_round_trip_through_dict_and_yaml(tmp_path):
+    config = load_config("smoke", ["game.goal_offset=[0.6,0.8]", "network.head=[32,32]", "td3.lr=1e-5"])
+    data = config_to_dict(config)
+    assert isinstance(data["game"]["goal_offset"], list)
+    assert config_from_dict(data) == config
+    save_config(config, tmp_path / "config.yaml")
+    assert read_config(tmp_path / "config.yaml") == config
+
+
+def test_replace_validates():
+    with pytest.raises(ConfigError, match="td3.policy_delay"):
+        dataclasses.replace(TD3Config(), policy_delay=0)
+
+
+def test_racetrack_layout_warns_it_is_held_out():
+    with pytest.warns(UserWarning, match="held-out"):
+        load_config("smoke", ["game.layout=racetrack"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_config("smoke", ["game.layout=empty"])
+
+
+def test_resolve_device():
+    assert resolve_device(load_config("smoke", ["device=cpu"])) == torch.device("cpu")
+    auto = resolve_device(load_config("smoke", ["device=auto"]))
+    assert auto.type == ("cuda" if torch.cuda.is_available() else "cpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(ConfigError, match="cuda"):
+            resolve_device(load_config("smoke", ["device=cuda"]))

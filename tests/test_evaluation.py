@@ -1,0 +1,192 @@
+"""Held-out evaluation: seeded reachable cases, per-attempt rates, batching, GIFs."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+
+from amtc import evaluation, layouts
+from amtc.evaluation import EvalCase, evaluate_student, is_reachable, make_eval_cases, save_attempts_gif
+from amtc.layouts import Box
+
+# The quadrant x > 1, y > 1 sealed off by two walls of boxes: a pocket the car cannot enter.
+SEALED = (Box(0.5, 5.5, 1.0, 11.0), Box(5.5, 0.5, 11.0, 1.0))
+
+
+def in_pocket(point) -> bool:
+    return point[0] > 1.0 and point[1] > 1.0
+
+
+def idle(td: TensorDict) -> TensorDict:
+    td.set("action", torch.zeros(td.batch_size[0], 2))
+    return td
+
+
+def steer_to_goal(td: TensorDict) -> TensorDict:
+    """A proportional heading controller from the state [x, y, ..., yaw/pi, ..., gx, gy]."""
+    state = td.get("state")
+    x, y, yaw = state[:, 0], state[:, 1], state[:, 4] * math.pi
+    error = torch.atan2(state[:, 8] - y, state[:, 7] - x) - yaw
+    error = torch.atan2(torch.sin(error), torch.cos(error))
+    steer = torch.clamp(2.0 * error, -0.6, 0.6)
+    td.set("action", torch.stack([torch.full_like(steer, 0.7), steer], dim=-1))
+    return td
+
+
+def test_same_seed_gives_the_same_cases_and_another_seed_others():
+    first = make_eval_cases("random", 6, seed=11)
+    assert first == make_eval_cases("random", 6, seed=11)
+    other = make_eval_cases("random", 6, seed=12)
+    assert all(a != b for a, b in zip(first, other))
+
+
+@pytest.mark.parametrize("layout, margin", [("random", 1.0), ("racetrack", 1.0), ("random", 1.5)])
+def test_starts_and_goals_are_clear_of_walls_and_boxes_and_apart(layout, margin):
+    cases = make_eval_cases(layout, 15, seed=5, margin=margin, success_radius=1.0)
+    for case in cases:
+        for point in (case.start[:2], case.goal):
+            assert layouts.clearance(case.layout, *point) >= margin
+            assert all(box.distance(*point) > 0 for box in case.layout)
+        assert case.distance >= 2.0
+        assert -math.pi <= case.start[2] < math.pi
+
+
+def test_random_cases_each_draw_a_fresh_layout_of_the_training_distribution():
+    cases = make_eval_cases("random", 8, seed=2, n_boxes=4, box_gap=2.0)
+    assert len({case.layout for case in cases}) == 8
+    for case in cases:
+        assert len(case.layout) == 4
+        assert all(a.gap_to(b) >= 2.0 for i, a in enumerate(case.layout) for b in case.layout[i + 1 :])
+
+
+def test_racetrack_cases_lie_in_the_corridor_around_the_island():
+    cases = make_eval_cases("racetrack", 20, seed=0)
+    island = layouts.racetrack()[0]
+    for case in cases:
+        assert case.layout == layouts.racetrack()
+        for x, y in (case.start[:2], case.goal):
+            assert island.distance(x, y) >= 1.0
+            assert max(abs(x), abs(y)) > island.size_x / 2
+
+
+def test_reachability_rejects_a_sealed_pocket_and_narrow_gaps():
+    assert not is_reachable(SEALED, (-5.0, -5.0), (6.0, 6.0))
+    assert is_reachable(SEALED, (6.0, 6.0), (9.0, 3.0))
+    assert is_reachable(SEALED, (-5.0, -5.0), (-5.0, 8.0))
+    # Shorten one wall: a 2 m gap lets the car in, a 0.6 m gap (less than the car needs) does not.
+    assert is_reachable((Box(0.5, 4.5, 1.0, 9.0), SEALED[1]), (-5.0, -5.0), (6.0, 6.0))
+    assert not is_reachable((Box(0.5, 5.2, 1.0, 10.4), SEALED[1]), (-5.0, -5.0), (6.0, 6.0))
+    assert not is_reachable(SEALED, (-5.0, -5.0), (5.5, 0.5)), "a goal inside a box is unreachable"
+
+
+def test_cases_never_join_the_pocket_to_the_outside():
+    cases = make_eval_cases(SEALED, 40, seed=1)
+    assert all(in_pocket(c.start) == in_pocket(c.goal) for c in cases)
+    assert any(in_pocket(c.start) for c in cases) and not all(in_pocket(c.start) for c in cases)
+
+
+def test_free_cells_agree_with_layout_clearance():
+    layout = layouts.racetrack()
+    free = evaluation.free_cells(layout, clearance=0.45, cell=0.5)
+    centres = -11.0 + 0.25 + 0.5 * np.arange(44)
+    for i, j in np.random.default_rng(0).integers(0, 44, size=(200, 2)):
+        assert free[i, j] == (layouts.clearance(layout, centres[i], centres[j]) >= 0.45)
+
+
+def test_idle_policy_never_succeeds_and_stays_at_the_start():
+    cases = make_eval_cases("random", 3, seed=4)
+    result = evaluate_student(idle, cases, max_steps=40, num_envs=2)
+    assert result.n_attempts == 3 and result.success_rate == 0.0
+    assert math.isnan(result.steps_to_goal)
+    assert result.attempt_steps.tolist() == [40, 40, 40]
+    expected = np.array([case.distance for case in cases])
+    np.testing.assert_allclose(result.attempt_distance, expected, atol=1e-3)
+    assert result.final_distance == pytest.approx(expected.mean(), abs=1e-3)
+
+
+def test_steering_controller_reaches_nearby_goals_and_rates_are_per_attempt():
+    cases = make_eval_cases("empty", 8, seed=3, max_distance=6.0)
+    result = evaluate_student(steer_to_goal, cases, max_steps=150, num_envs=4)
+    success = result.attempt_success
+    assert result.success_rate >= 0.75
+    assert result.success_rate == success.mean()
+    assert result.steps_to_goal == result.attempt_steps[success].mean()
+    assert np.all(result.attempt_distance[success] <= 1.0)
+    assert np.all(result.attempt_steps[success] < 150)
+    assert np.all(result.attempt_distance[~success] > 1.0)
+    assert result.final_distance == pytest.approx(result.attempt_distance.mean())
+
+
+def test_results_do_not_depend_on_num_envs():
+    cases = make_eval_cases("random", 5, seed=8, max_distance=8.0)
+    one = evaluate_student(steer_to_goal, cases, max_steps=100, num_envs=1)
+    three = evaluate_student(steer_to_goal, cases, max_steps=100, num_envs=3)
+    assert len(set(one.attempt_distance.tolist())) == 5
+    np.testing.assert_array_equal(one.attempt_success, three.attempt_success)
+    np.testing.assert_array_equal(one.attempt_distance, three.attempt_distance)
+    np.testing.assert_array_equal(one.attempt_steps, three.attempt_steps)
+
+
+def test_one_batched_policy_call_serves_every_running_attempt():
+    cases = make_eval_cases("empty", 3, seed=0)
+    batches = []
+
+    def recording(td: TensorDict) -> TensorDict:
+        assert td.get("state").dtype == torch.float32 and td.get("state").shape[1:] == (9,)
+        assert td.get("occupancy").dtype == torch.uint8 and td.get("occupancy").shape[1:] == (3, 75, 75)
+        batches.append(td.get("state")[:, 7:9].clone())
+        return idle(td)
+
+    evaluate_student(recording, cases, max_steps=10, num_envs=2)
+    assert [len(b) for b in batches] == [2] * 10 + [1] * 10
+    goals = torch.tensor([case.goal for case in cases], dtype=torch.float32)
+    assert torch.equal(batches[0], goals[:2]) and torch.equal(batches[-1], goals[2:])
+
+
+class _Brake(torch.nn.Module):
+    """Full lock, no throttle, and a term that reads the map: still an idle car."""
+
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+        steer = torch.full_like(state[:, :1], 0.6) + 0 * occupancy.float().mean((1, 2, 3))[:, None]
+        return torch.cat([torch.zeros_like(steer), steer], dim=-1)
+
+
+def test_a_tensordict_module_actor_is_accepted():
+    actor = TensorDictModule(_Brake(), in_keys=["state", "occupancy"], out_keys=["action"])
+    cases = make_eval_cases("empty", 2, seed=6)
+    result = evaluate_student(actor, cases, max_steps=20)
+    assert result.success_rate == 0.0 and result.attempt_steps.tolist() == [20, 20]
+
+
+def test_bad_policy_output_and_bad_cases_raise_clear_errors():
+    cases = make_eval_cases("empty", 2, seed=0)
+    with pytest.raises(ValueError, match="action"):
+        evaluate_student(lambda td: td, cases, max_steps=5)
+    with pytest.raises(ValueError, match="shape"):
+        evaluate_student(lambda td: td.set("action", torch.zeros(len(td), 3)), cases, max_steps=5)
+    near = EvalCase((), (0.0, 0.0, 0.0), (0.5, 0.0))
+    with pytest.raises(ValueError, match="within success_radius"):
+        evaluate_student(idle, [near], max_steps=5)
+    with pytest.raises(ValueError, match="min_distance"):
+        make_eval_cases("empty", 2, seed=0, min_distance=1.0, success_radius=1.0)
+    with pytest.raises(ValueError, match="layout"):
+        make_eval_cases("maze", 2, seed=0)
+
+
+def test_held_out_sets_have_the_stated_sizes_and_layouts():
+    sets = evaluation.held_out_sets()
+    assert len(sets["random"]) == 100 and len(sets["racetrack"]) == 50
+    assert all(case.layout == layouts.racetrack() for case in sets["racetrack"])
+    assert all(len(case.layout) == 5 for case in sets["random"])
+
+
+def test_gif_of_attempts_is_written_with_many_frames(tmp_path):
+    cases = make_eval_cases("empty", 2, seed=3, max_distance=6.0)
+    path = save_attempts_gif(steer_to_goal, cases, tmp_path / "attempts.gif", max_steps=30, every=5)
+    with Image.open(path) as image:
+        assert image.format == "GIF" and image.size == (480, 480)
+        assert image.n_frames == 14, "a frame every 5 steps and at the start, two attempts"
