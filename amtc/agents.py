@@ -210,6 +210,7 @@ def make_agent(
     bc_target: str | None = None,
     bc_weight: float = 0.0,
     teacher_actors: Sequence[TensorDictModule] = (),
+    vmap_critics: bool = False,
     device: torch.device | str = "cpu",
 ) -> TD3Agent:
     """A ``TD3Agent`` with fresh ``make_actor``/``make_critic`` networks.
@@ -229,5 +230,6 @@ def make_agent(
         action_spec=make_action_spec(device),
         hyperparameters=hyperparameters,
         bc_loss=bc_loss,
+        vmap_critics=vmap_critics,
         device=device,
     )

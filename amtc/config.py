@@ -317,6 +317,8 @@ class Config(_Section):
     version: int = CONFIG_VERSION
     seed: int = 0
     device: str = "auto"
+    threads: int = 1
+    """torch intra-op threads; 1 keeps torch from contending with the physics on a small CPU."""
     episodes: int = 10_000
     env_steps: int | None = None
     game: GameConfig = field(default_factory=GameConfig)
@@ -331,7 +333,7 @@ class Config(_Section):
         _check_version(self.version)
         self._require("seed", 0 <= self.seed < 2**63, "an integer in [0, 2**63)")
         self._choice("device", DEVICES)
-        self._positive("episodes")
+        self._positive("threads", "episodes")
         if self.env_steps is not None:
             self._positive("env_steps")
         hints = typing.get_type_hints(type(self))

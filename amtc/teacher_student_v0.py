@@ -60,6 +60,10 @@ A dict per agent (:mod:`amtc.observations`):
 - An agent that has not acted yet in this episode sees the world now; for the student that is
   with the goal at the current trial's start position, since no goal is set yet.
 
+Each call returns new arrays (the world caches the car's pose and map channel per physics step,
+and the game keeps the student's goal channel per goal, so a call costs microseconds). An
+unknown agent raises ``ValueError``.
+
 ### Rewards
 
 Sparse: one reward per trial for each of the two players of the trial, given on the step that
@@ -136,8 +140,9 @@ Public read-only properties of the raw env describe the game now (a fast trainer
 read them instead of infos): ``trial``, ``phase``, ``teacher_index`` (the teacher of the
 current trial), ``goal`` (``(x, y)``, ``None`` until set), ``start_position``,
 ``teacher_path`` and ``student_path`` (tuples of ``(x, y)`` of the current trial, each starting
-at the start position), ``n_trials``, and ``world`` (the :class:`~amtc.world.CarWorld`). Once a
-trial ends they describe the next one; after the episode's end, the last one.
+at the start position), ``n_trials``, ``teachers`` (the teacher agents' names, in order; the
+student is ``STUDENT``, ``"student_0"``), and ``world`` (the :class:`~amtc.world.CarWorld`). Once
+a trial ends they describe the next one; after the episode's end, the last one.
 
 ### Version History
 
@@ -420,9 +425,7 @@ class raw_env(AECEnv):
         }
 
     def _set_infos(self, info: dict[str, Any]) -> None:
-        self.infos = {
-            agent: {**info, "goal": info["goal"].copy()} for agent in self.agents
-        }
+        self.infos = {agent: {**info, "goal": info["goal"].copy()} for agent in self.agents}
 
     # Observations and rendering --------------------------------------------------------------
 
@@ -477,4 +480,4 @@ class raw_env(AECEnv):
         self.world.close()
 
 
-__all__ = ["env", "raw_env", "TEACHER_PHASE", "STUDENT_PHASE"]
+__all__ = ["env", "raw_env", "STUDENT", "STUDENT_PHASE", "TEACHER_PHASE"]

@@ -194,6 +194,7 @@ def _mean(values) -> float | None:
 
 def train(config: Config, out: str | Path) -> Path:
     device = resolve_device(config)
+    torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     run = RunDir.create(out, config)
     env = make_env(config)

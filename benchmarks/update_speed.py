@@ -7,8 +7,8 @@ step the soft update of the targets. Reported: the median over ``repeats`` of th
 ``updates`` consecutive updates (an even number, so actor steps are counted fairly), after
 ``warmup`` updates.
 
-    python benchmarks/update_speed.py --network paper --batch 512 --threads 2
-    python benchmarks/update_speed.py --network light --batch 128 --threads 2
+    python benchmarks/update_speed.py --network paper --batch 512 --threads 1
+    python benchmarks/update_speed.py --network light --batch 128 --threads 1
 """
 
 from __future__ import annotations
@@ -105,16 +105,11 @@ class PlainTD3:
                     p_target.lerp_(p, self.hyper.tau)
 
 
-def _median_update_seconds(update, batch, *, warmup: int, repeats: int, updates: int) -> float:
-    for _ in range(warmup):
+def _mean_update_seconds(update, batch, updates: int) -> float:
+    start = time.perf_counter()
+    for _ in range(updates):
         update(batch)
-    means = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(updates):
-            update(batch)
-        means.append((time.perf_counter() - start) / updates)
-    return statistics.median(means)
+    return (time.perf_counter() - start) / updates
 
 
 def measure(
@@ -123,7 +118,7 @@ def measure(
     batch_size: int = 512,
     student: bool = True,
     warmup: int = 2,
-    repeats: int = 5,
+    repeats: int = 7,
     updates: int = 4,
     seed: int = 0,
 ) -> dict:
@@ -131,6 +126,8 @@ def measure(
 
     The two implementations alternate repeat by repeat, so a change in machine load hits both.
     """
+    if warmup % 2:
+        raise ValueError(f"warmup must be even (so each repeat starts on a critic-only update), got {warmup}")
     if updates % 2:
         raise ValueError(f"updates must be even (actor every 2nd update), got {updates}")
     if network not in PRESETS:
@@ -143,11 +140,13 @@ def measure(
     batch = random_batch(
         batch_size=batch_size, state_dim=state_dim, map_channels=map_channels, generator=torch.Generator().manual_seed(seed)
     )
+    for _ in range(warmup):
+        agent.update(batch)
+        plain.update(batch)
     torchrl_times, plain_times = [], []
     for _ in range(repeats):
-        torchrl_times.append(_median_update_seconds(agent.update, batch, warmup=warmup, repeats=1, updates=updates))
-        plain_times.append(_median_update_seconds(plain.update, batch, warmup=warmup, repeats=1, updates=updates))
-        warmup = 0
+        torchrl_times.append(_mean_update_seconds(agent.update, batch, updates))
+        plain_times.append(_mean_update_seconds(plain.update, batch, updates))
     torchrl_s, plain_s = statistics.median(torchrl_times), statistics.median(plain_times)
     return {
         "network": network,
@@ -167,9 +166,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--network", choices=sorted(PRESETS), default="paper")
     parser.add_argument("--batch", type=int, default=512)
     parser.add_argument("--teacher", action="store_true", help="teacher shapes (7, 2 channels) instead of student")
-    parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads for this run")
+    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads for this run")
     parser.add_argument("--warmup", type=int, default=2)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--updates", type=int, default=4, help="updates per repeat (even)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)

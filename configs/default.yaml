@@ -9,6 +9,7 @@ network:
 td3:
   batch_size: 128
   buffer_size: 20000
+  gradient_steps: 8
 eval:
   every_episodes: 10
   train_goals: 20

@@ -1,7 +1,7 @@
 # Smoke test: every code path of training (warm-up, updates, evaluation, checkpoint) in under a minute on 2 CPU cores; not meant to learn.
 episodes: 4
 game:
-  teacher_steps: 20
+  teacher_steps: 40
   student_steps: 30
 collector:
   num_envs: 2
@@ -9,7 +9,7 @@ collector:
 network:
   preset: light
 td3:
-  batch_size: 32
+  batch_size: 16
   buffer_size: 1000
 eval:
   every_episodes: 1

@@ -121,7 +121,7 @@ def test_overrides_win_over_the_preset_and_keep_its_other_keys():
         ("device=tpu", "device"),
         ("episodes=0", "episodes"),
         ("game.n_teachers=null", "game.n_teachers"),
-        ("td3.buffer_size=16", "td3.buffer_size"),
+        ("td3.buffer_size=8", "td3.buffer_size"),
     ],
 )
 def test_bad_override_values_name_the_key(override, key):

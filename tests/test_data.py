@@ -1,0 +1,80 @@
+import torch
+
+from amtc.car import ACTION_HIGH, ACTION_LOW
+from amtc.collection import CurriculumPolicy, UniformPolicy, make_collector
+from amtc.data import TrialAssembler
+from amtc.torchrl_env import TeacherStudentBatchEnv
+
+
+def collect_trials(curriculum="teachers", batches=4, **game):
+    torch.manual_seed(0)
+    env = TeacherStudentBatchEnv(3, curriculum=curriculum, seed=0, layout="empty", **game)
+    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
+    n_teachers = game.get("n_teachers", 1)
+    policies = {f"teacher_{k}": uniform for k in range(n_teachers)} | {"student": uniform}
+    collector = make_collector(env, CurriculumPolicy(policies, n_teachers), frames_per_batch=3 * 16)
+    assembler = TrialAssembler(3)
+    trials = []
+    for index, batch in enumerate(collector):
+        trials.extend(assembler.add(batch))
+        if index + 1 == batches:
+            break
+    collector.shutdown()
+    env.close()
+    return trials
+
+
+def test_teacher_reward_lands_on_its_final_terminal_transition():
+    trials = collect_trials(n_teachers=2, goals_per_teacher=1, teacher_steps=12, student_steps=9)
+    assert len(trials) >= 4
+    for trial in trials:
+        teacher = trial.teacher
+        assert teacher.shape == (12,)
+        rewards = teacher["next", "reward"].reshape(-1)
+        assert rewards[-1].item() == trial.record.teacher_reward
+        assert rewards[-1].item() == (-5.0 if trial.record.success else 5.0)
+        assert torch.all(rewards[:-1] == 0)
+        terminated = teacher["next", "terminated"].reshape(-1)
+        assert terminated[-1] and not terminated[:-1].any()
+        assert not teacher["next", "truncated"].any()
+
+
+def test_student_success_is_terminal_and_time_out_is_truncated():
+    trials = collect_trials(n_teachers=1, goals_per_teacher=4, teacher_steps=40, student_steps=9, batches=6)
+    outcomes = set()
+    for trial in trials:
+        student = trial.student
+        last_terminated = bool(student["next", "terminated"][-1])
+        last_truncated = bool(student["next", "truncated"][-1])
+        outcomes.add(trial.record.success)
+        assert last_terminated == trial.record.success
+        assert last_truncated == (not trial.record.success)
+        assert trial.record.success or student.shape == (9,)
+        assert not student["next", "done"][:-1].any()
+        assert student["next", "reward"][-1].item() == (5.0 if trial.record.success else 0.0)
+        assert torch.all(student["teacher_index"] == trial.record.teacher_index)
+        # The student starts where the teacher started: exact reset.
+        assert torch.equal(student["state"][0, :7], trial.teacher["state"][0])
+        assert torch.equal(student["occupancy"][0, :2], trial.teacher["occupancy"][0])
+    assert outcomes == {True, False}
+
+
+def test_trace_is_the_teachers_path_relabelled_with_its_goal():
+    trials = collect_trials(n_teachers=1, goals_per_teacher=2, teacher_steps=12, student_steps=9)
+    for trial in trials:
+        goal = trial.student["state"][0, 7:9]
+        assert torch.equal(trial.trace["action"], trial.teacher["action"])
+        assert torch.equal(trial.trace["state"][:, :7], trial.teacher["state"])
+        assert torch.all(trial.trace["state"][:, 7:9] == goal)
+        assert torch.equal(trial.trace["occupancy"][:, :2], trial.teacher["occupancy"])
+        assert torch.all(trial.trace["occupancy"][:, 2] == trial.student["occupancy"][0, 2])
+        # The goal is where the teacher's last action left the car.
+        final = trial.teacher["next", "state"][-1, :2]
+        assert torch.allclose(final, goal)
+
+
+def test_no_curriculum_games_give_student_trials_only():
+    trials = collect_trials("none", n_teachers=1, goals_per_teacher=2, student_steps=9)
+    assert trials and all(t.teacher is None and t.trace is None for t in trials)
+    for trial in trials:
+        assert trial.record.goal_distance > 1.0

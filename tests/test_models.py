@@ -1,0 +1,141 @@
+import pytest
+import torch
+from tensordict import TensorDict
+
+from amtc.models import (
+    LIGHT,
+    MAP_SIZE,
+    PAPER,
+    ConvActor,
+    ConvCritic,
+    NetworkConfig,
+    make_action_spec,
+    make_actor,
+    make_critic,
+)
+
+LOW = torch.tensor([0.0, -0.6])
+HIGH = torch.tensor([1.0, 0.6])
+
+
+def observation(batch_shape, state_dim, channels, generator, scale=1.0):
+    state = scale * torch.randn(*batch_shape, state_dim, generator=generator)
+    occupancy = (torch.rand(*batch_shape, channels, MAP_SIZE, MAP_SIZE, generator=generator) < 0.2).to(torch.uint8)
+    return state, occupancy
+
+
+@pytest.mark.parametrize("state_dim, channels", [(7, 2), (9, 3)])
+def test_actor_and_critic_shapes_for_any_leading_batch_dims(state_dim, channels):
+    generator = torch.Generator().manual_seed(0)
+    actor = make_actor(state_dim=state_dim, map_channels=channels)
+    critic = make_critic(state_dim=state_dim, map_channels=channels)
+    for batch_shape in [(), (5,), (2, 3)]:
+        state, occupancy = observation(batch_shape, state_dim, channels, generator)
+        td = TensorDict({"state": state, "occupancy": occupancy}, batch_size=batch_shape)
+        actor(td)
+        assert td["action"].shape == (*batch_shape, 2)
+        critic(td)
+        assert td["state_action_value"].shape == (*batch_shape, 1)
+
+
+def test_builders_use_the_documented_keys():
+    actor = make_actor(state_dim=9, map_channels=3)
+    critic = make_critic(state_dim=9, map_channels=3)
+    assert actor.in_keys == ["state", "occupancy"] and actor.out_keys == ["action"]
+    assert set(critic.in_keys) == {"state", "occupancy", "action"}
+    assert critic.out_keys == ["state_action_value"]
+
+
+def test_actor_stays_inside_the_box_for_extreme_inputs():
+    generator = torch.Generator().manual_seed(1)
+    actor = ConvActor(state_dim=9, map_channels=3, network=LIGHT, action_low=LOW, action_high=HIGH)
+    for scale in (1.0, 1e3, 1e6):
+        state, occupancy = observation((64,), 9, 3, generator, scale=scale)
+        action = actor(state, occupancy)
+        assert torch.isfinite(action).all()
+        assert (action >= LOW).all() and (action <= HIGH).all()
+    full_map = torch.ones(4, 3, MAP_SIZE, MAP_SIZE, dtype=torch.uint8)
+    action = actor(torch.full((4, 9), -1e6), full_map)
+    assert (action >= LOW).all() and (action <= HIGH).all()
+
+
+def test_actor_reaches_both_ends_of_throttle_and_steer():
+    generator = torch.Generator().manual_seed(2)
+    actor = ConvActor(state_dim=7, map_channels=2, network=LIGHT, action_low=LOW, action_high=HIGH)
+    state, occupancy = observation((8,), 7, 2, generator)
+    last = actor.head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(50.0)
+        assert torch.allclose(actor(state, occupancy), HIGH.expand(8, 2))
+        last.bias.fill_(-50.0)
+        assert torch.allclose(actor(state, occupancy), LOW.expand(8, 2))
+        last.bias.zero_()
+        assert torch.allclose(actor(state, occupancy), ((LOW + HIGH) / 2).expand(8, 2))
+
+
+def test_uint8_and_float_maps_give_the_same_outputs():
+    generator = torch.Generator().manual_seed(3)
+    actor = ConvActor(state_dim=9, map_channels=3, network=LIGHT, action_low=LOW, action_high=HIGH)
+    critic = ConvCritic(state_dim=9, map_channels=3, network=LIGHT)
+    state, occupancy = observation((6,), 9, 3, generator)
+    action = actor(state, occupancy)
+    assert torch.equal(action, actor(state, occupancy.float()))
+    assert torch.equal(critic(state, occupancy, action), critic(state, occupancy.float(), action))
+
+
+def test_critic_depends_on_the_action():
+    generator = torch.Generator().manual_seed(4)
+    critic = ConvCritic(state_dim=9, map_channels=3, network=LIGHT)
+    state, occupancy = observation((6,), 9, 3, generator)
+    q_low = critic(state, occupancy, LOW.expand(6, 2))
+    q_high = critic(state, occupancy, HIGH.expand(6, 2))
+    assert not torch.allclose(q_low, q_high)
+
+
+def test_documented_feature_sizes_of_the_presets():
+    paper = ConvCritic(state_dim=9, map_channels=3, network=PAPER)
+    light = ConvCritic(state_dim=9, map_channels=3, network=LIGHT)
+    assert PAPER.map_output_size() == 5 and paper.encoder.out_features == 64 * 5 * 5 + 64
+    assert LIGHT.map_output_size() == 7 and light.encoder.out_features == 32 * 7 * 7 + 64
+    assert [layer.out_features for layer in paper.head if isinstance(layer, torch.nn.Linear)] == [256, 256, 1]
+    assert [layer.out_features for layer in light.head if isinstance(layer, torch.nn.Linear)] == [128, 128, 1]
+
+
+def test_same_seed_builds_the_same_networks():
+    torch.manual_seed(7)
+    first = make_actor(state_dim=9, map_channels=3)
+    torch.manual_seed(7)
+    second = make_actor(state_dim=9, map_channels=3)
+    third = make_actor(state_dim=9, map_channels=3)
+    pairs = list(zip(first.parameters(), second.parameters()))
+    assert all(torch.equal(a, b) for a, b in pairs)
+    assert not all(torch.equal(a, c) for a, c in zip(first.parameters(), third.parameters()))
+
+
+def test_action_spec_is_the_box():
+    spec = make_action_spec()
+    assert torch.equal(spec.space.low, LOW) and torch.equal(spec.space.high, HIGH)
+    assert spec.shape == (2,) and spec.dtype == torch.float32
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(conv_channels=(16, 32), kernel_sizes=(8,), strides=(4, 2)),
+        dict(conv_channels=(), kernel_sizes=(), strides=()),
+        dict(conv_channels=(16, 0), kernel_sizes=(8, 4), strides=(4, 2)),
+        dict(conv_channels=[16], kernel_sizes=(8,), strides=(4,)),
+    ],
+)
+def test_bad_network_config_raises(kwargs):
+    with pytest.raises(ValueError, match="NetworkConfig"):
+        NetworkConfig(state_hidden=64, head_hidden=(128,), **kwargs)
+
+
+def test_conv_stack_larger_than_the_map_raises():
+    network = NetworkConfig(
+        conv_channels=(8, 8, 8), kernel_sizes=(8, 8, 8), strides=(4, 4, 4), state_hidden=8, head_hidden=(8,)
+    )
+    with pytest.raises(ValueError, match="do not fit"):
+        make_actor(state_dim=7, map_channels=2, network=network)

@@ -1,0 +1,64 @@
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from amtc.config import load_config
+from amtc.run_dir import metric_columns
+from amtc.train import main, train
+
+REPO = Path(__file__).resolve().parent.parent
+DETERMINISTIC = [c for c in metric_columns(1) if c != "wall_time"]
+
+
+def read_rows(path):
+    with open(path / "metrics.csv", newline="") as file:
+        return list(csv.DictReader(file))
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "smoke"
+    result = subprocess.run(
+        [sys.executable, "-m", "amtc.train", "--config", "smoke", "--out", str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out
+
+
+def test_smoke_preset_trains_end_to_end_through_the_cli(smoke_run):
+    rows = read_rows(smoke_run)
+    assert rows and list(rows[0]) == metric_columns(1)
+    last = rows[-1]
+    assert int(last["episode"]) >= 4
+    assert int(last["gradient_steps"]) > 0
+    assert last["loss_student_critic"] != "" and last["loss_teacher_critic"] != ""
+    assert last["loss_bc"] != ""
+    assert int(last["env_steps"]) == int(last["teacher_env_steps"]) + int(last["student_env_steps"])
+    assert 0.0 <= float(last["success_rate"]) <= 1.0
+    assert (smoke_run / "config.yaml").is_file()
+    assert list((smoke_run / "checkpoints").glob("episode_*.pt"))
+    assert list((smoke_run / "tensorboard").rglob("events.*"))
+
+
+def test_same_seed_same_metrics(smoke_run, tmp_path):
+    again = train(load_config("smoke"), tmp_path / "again")
+    first = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(smoke_run)]
+    second = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(again)]
+    assert first == second
+
+
+def test_existing_run_is_not_overwritten(smoke_run, capsys):
+    before = (smoke_run / "metrics.csv").read_bytes()
+    assert main(["--config", "smoke", "--out", str(smoke_run)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert (smoke_run / "metrics.csv").read_bytes() == before
+
+
+def test_bad_override_is_an_error_naming_the_key(tmp_path, capsys):
+    assert main(["--config", "smoke", "--out", str(tmp_path / "x"), "td3.batchsize=3"]) == 2
+    assert "batchsize" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
