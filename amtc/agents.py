@@ -60,7 +60,9 @@ class TD3Hyperparameters:
         if isinstance(self.policy_delay, bool) or not isinstance(self.policy_delay, int) or self.policy_delay < 1:
             raise ValueError(f"TD3Hyperparameters.policy_delay must be an int >= 1, got {self.policy_delay!r}")
         if self.critic_loss not in ("l2", "l1", "smooth_l1"):
-            raise ValueError(f"TD3Hyperparameters.critic_loss must be 'l2', 'l1' or 'smooth_l1', got {self.critic_loss!r}")
+            raise ValueError(
+                f"TD3Hyperparameters.critic_loss must be 'l2', 'l1' or 'smooth_l1', got {self.critic_loss!r}"
+            )
 
 
 class TD3Agent:
@@ -74,7 +76,8 @@ class TD3Agent:
         hyperparameters: ``TD3Hyperparameters``.
         bc_loss: a ``BCLoss`` over this ``actor``, or None for no behaviour cloning.
         vmap_critics: run the twin critics through ``torch.vmap`` (TorchRL's default) instead of
-            a loop. Off: on CPU, vmapped convolutions made the critic step about 1.7x slower.
+            a loop. Off by default: on this CPU, vmapped convolutions made a whole update about 1.9x
+            slower (benchmarks/update_speed.py --vmap-critics); worth re-measuring on a GPU.
         device: where every network, optimiser state and batch lives.
 
     ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds clipped

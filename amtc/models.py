@@ -20,9 +20,10 @@ Two presets (``NetworkConfig``). Sizes for a 75 x 75 map, C channels, state size
     state MLP  S (+2 in the critic) -> 64
     head       1664 -> 256 -> 256 -> 2 (actor) or 1 (critic)
 
-``LIGHT``, the CPU default, chosen by measurement (``benchmarks/update_speed.py``): a student
-TD3 update at batch 128 is about 10x cheaper than ``PAPER`` at batch 512, and the encoder still
-covers the whole 75 x 75 map::
+``LIGHT``, the CPU default, chosen by measurement (``benchmarks/update_speed.py``, 1 thread of
+the 2-core dev machine): a student TD3 update takes about 0.72 s with ``PAPER`` at batch 512 and
+65-80 ms with ``LIGHT`` at batch 128, about 10x cheaper, while the encoder still covers the whole
+75 x 75 map::
 
     conv 8x8 stride 4, C -> 16   75 -> 17
     conv 4x4 stride 2, 16 -> 32  17 -> 7     map features 32 * 7 * 7 = 1568

@@ -121,6 +121,7 @@ def measure(
     repeats: int = 7,
     updates: int = 4,
     seed: int = 0,
+    vmap_critics: bool = False,
 ) -> dict:
     """Seconds per TD3 update, TorchRL agent vs plain PyTorch, on one batch of random rows.
 
@@ -135,11 +136,16 @@ def measure(
     state_dim, map_channels = (9, 3) if student else (7, 2)
     torch.manual_seed(seed)
     hyper = TD3Hyperparameters()
-    agent = make_agent(state_dim=state_dim, map_channels=map_channels, network=PRESETS[network], hyperparameters=hyper)
-    plain = PlainTD3(state_dim=state_dim, map_channels=map_channels, network=PRESETS[network], hyper=hyper)
-    batch = random_batch(
-        batch_size=batch_size, state_dim=state_dim, map_channels=map_channels, generator=torch.Generator().manual_seed(seed)
+    agent = make_agent(
+        state_dim=state_dim,
+        map_channels=map_channels,
+        network=PRESETS[network],
+        hyperparameters=hyper,
+        vmap_critics=vmap_critics,
     )
+    plain = PlainTD3(state_dim=state_dim, map_channels=map_channels, network=PRESETS[network], hyper=hyper)
+    generator = torch.Generator().manual_seed(seed)
+    batch = random_batch(batch_size=batch_size, state_dim=state_dim, map_channels=map_channels, generator=generator)
     for _ in range(warmup):
         agent.update(batch)
         plain.update(batch)
@@ -153,6 +159,7 @@ def measure(
         "batch_size": batch_size,
         "group": "student" if student else "teacher",
         "threads": torch.get_num_threads(),
+        "vmap_critics": vmap_critics,
         "repeats": repeats,
         "updates_per_repeat": updates,
         "torchrl_update_s": torchrl_s,
@@ -171,6 +178,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--updates", type=int, default=4, help="updates per repeat (even)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--vmap-critics", action="store_true", help="TorchRL's vmapped twin critics")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     result = measure(
@@ -181,10 +189,12 @@ def main(argv: list[str] | None = None) -> None:
         repeats=args.repeats,
         updates=args.updates,
         seed=args.seed,
+        vmap_critics=args.vmap_critics,
     )
     print(
         f"{result['group']} {result['network']} batch {result['batch_size']}, {result['threads']} threads, "
         f"median of {result['repeats']} x {result['updates_per_repeat']} updates"
+        + (", vmapped critics" if result["vmap_critics"] else "")
     )
     print(f"  torchrl TD3Agent.update: {1000 * result['torchrl_update_s']:8.1f} ms")
     print(f"  plain PyTorch TD3:       {1000 * result['plain_update_s']:8.1f} ms")

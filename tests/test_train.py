@@ -62,3 +62,20 @@ def test_bad_override_is_an_error_naming_the_key(tmp_path, capsys):
     assert main(["--config", "smoke", "--out", str(tmp_path / "x"), "td3.batchsize=3"]) == 2
     assert "batchsize" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_evaluate_cli_reports_the_last_checkpoint(smoke_run, capsys):
+    from amtc.evaluate import main as evaluate_main
+
+    assert evaluate_main([str(smoke_run)]) == 0
+    table = capsys.readouterr().out
+    last = read_rows(smoke_run)[-1]
+    train_line = next(line for line in table.splitlines() if line.startswith("| train |"))
+    assert f"| {float(last['success_rate']):.3f} | {float(last['final_distance']):.2f} |" in train_line
+
+
+def test_evaluate_cli_names_a_missing_run(tmp_path, capsys):
+    from amtc.evaluate import main as evaluate_main
+
+    assert evaluate_main([str(tmp_path / "nothing")]) == 2
+    assert "not found" in capsys.readouterr().err

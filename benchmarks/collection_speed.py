@@ -1,0 +1,101 @@
+"""Env steps per second during collection, against the random-action game, in one run.
+
+(1) the raw AEC game under uniform random actions (one game, the acting agent observed each
+turn); (2) TorchRL's generic ``PettingZooWrapper`` over one game with a ``Collector`` and a random
+policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over ``num_envs`` games with a
+``Collector`` and the real exploration policies (light networks). Goal: (3) >= 50% of (1).
+Run: ``python -m benchmarks.collection_speed``. torch runs on one thread, as in training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs import PettingZooWrapper
+from torchrl.envs.utils import RandomPolicy
+
+from amtc import teacher_student_v0
+from amtc.collection import CurriculumPolicy, make_collector
+from amtc.config import load_config
+from amtc.train import make_agents, make_env, make_policies
+
+
+def _game(turns: int, seed: int) -> float:
+    game = teacher_student_v0.raw_env(layout="random")
+    game.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    actions = rng.uniform([0, -0.6], [1, 0.6], size=(turns, 2))
+    start = time.perf_counter()
+    for action in actions:
+        if all(game.terminations.values()):
+            game.reset()
+        game.observe(game.agent_selection)
+        game.step(action)
+    rate = turns / (time.perf_counter() - start)
+    game.close()
+    return rate
+
+
+def _collect(collector, batches: int) -> float:
+    iterator = iter(collector)
+    next(iterator)
+    frames = 0
+    start = time.perf_counter()
+    for _ in range(batches):
+        frames += next(iterator).numel()
+    rate = frames / (time.perf_counter() - start)
+    collector.shutdown()
+    return rate
+
+
+def _wrapper(batches: int, seed: int) -> float:
+    game = teacher_student_v0.raw_env(layout="random")
+    env = PettingZooWrapper(env=game, use_mask=True, seed=seed,
+                            group_map={"teacher": ["teacher_0"], "student": ["student_0"]})
+    collector = Collector(env, RandomPolicy(env.full_action_spec), frames_per_batch=256, total_frames=-1)
+    return _collect(collector, batches)
+
+
+def _adapter(batches: int, seed: int, num_envs: int) -> float:
+    config = load_config(None, [f"collector.num_envs={num_envs}", "game.layout=random",
+                                "game.teacher_steps=250", "game.student_steps=375", f"seed={seed}"])
+    torch.manual_seed(seed)
+    agents = make_agents(config, torch.device("cpu"))
+    env = make_env(config)
+    policy = CurriculumPolicy(make_policies(config, agents, explore=True), config.game.n_teachers)
+    return _collect(make_collector(env, policy, frames_per_batch=num_envs * 32), batches)
+
+
+def measure(repeats: int = 3, turns: int = 3000, batches: int = 10, num_envs: int = 8) -> dict[str, float]:
+    torch.set_num_threads(1)
+    rates: dict[str, list[float]] = {"game": [], "wrapper": [], "adapter": []}
+    for repeat in range(repeats):
+        rates["game"].append(_game(turns, repeat))
+        rates["wrapper"].append(_wrapper(batches, repeat))
+        rates["adapter"].append(_adapter(batches, repeat, num_envs))
+    result = {name: statistics.median(values) for name, values in rates.items()}
+    result["adapter_over_game"] = result["adapter"] / result["game"]
+    result["wrapper_over_game"] = result["wrapper"] / result["game"]
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--num-envs", type=int, default=8)
+    args = parser.parse_args()
+    r = measure(args.repeats, num_envs=args.num_envs)
+    print(f"| collection | env steps/s (median of {args.repeats}) |\n|---|---|")
+    print(f"| (1) raw game, random actions | {r['game']:.0f} |")
+    print(f"| (2) PettingZooWrapper + Collector, random policy | {r['wrapper']:.0f} |")
+    print(f"| (3) lean adapter ({args.num_envs} games) + Collector, exploration policies | {r['adapter']:.0f} |")
+    print(f"\n(3)/(1) = {r['adapter_over_game']:.2f} (goal >= 0.50); (2)/(1) = {r['wrapper_over_game']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
