@@ -340,6 +340,11 @@ class Config(_Section):
         for name in _SECTIONS:
             if not isinstance(getattr(self, name), hints[name]):
                 raise ConfigError(f"{name} must be a {hints[name].__name__}, got {getattr(self, name)!r}")
+        if self.game.curriculum == "random" and self.bc.weight != 0 and self.bc.target == "policy":
+            raise ConfigError(
+                "bc.target must be trace when game.curriculum is random (random teachers have no "
+                "actor to query; their recorded traces are what the student clones)"
+            )
         if self.game.curriculum == "none" and self.bc.weight != 0:
             raise ConfigError(
                 f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "

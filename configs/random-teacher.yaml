@@ -14,6 +14,6 @@ td3:
   buffer_size: 5000
 bc:
   weight: 1.0
-  target: policy
+  target: trace
 eval:
   max_steps: 375

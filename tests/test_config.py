@@ -252,3 +252,8 @@ def test_resolve_device():
     if not torch.cuda.is_available():
         with pytest.raises(ConfigError, match="cuda"):
             resolve_device(load_config("smoke", ["device=cuda"]))
+
+
+def test_random_teachers_with_policy_bc_is_refused_naming_bc_target():
+    with pytest.raises(ValueError, match="bc.target"):
+        load_config("random-teacher", ["bc.target=policy"])

@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from amtc.config import load_config
 from amtc.run_dir import metric_columns
@@ -79,3 +80,16 @@ def test_evaluate_cli_names_a_missing_run(tmp_path, capsys):
 
     assert evaluate_main([str(tmp_path / "nothing")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("preset", ["1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc",
+                                    "random-teacher", "trace-bc"])
+def test_every_paper_preset_builds_its_agents(preset):
+    from amtc.train import make_agents
+
+    config = load_config(preset)
+    agents = make_agents(config, torch.device("cpu"))
+    learning_teachers = config.game.n_teachers if config.game.curriculum == "teachers" else 0
+    assert sorted(agents) == sorted([f"teacher_{k}" for k in range(learning_teachers)] + ["student"])
+    bc = agents["student"].bc_loss
+    assert (bc is not None) == (config.bc.weight > 0)
