@@ -56,35 +56,52 @@ class CurriculumPolicy(TensorDictModuleBase):
                         ("student", "occupancy"), "phase", "teacher_index"]
         self.out_keys = ["action"]
 
-    def _act(self, group: str, view: str, tensordict: TensorDictBase, mask: torch.Tensor,
+    def _act(self, group: str, view: str, tensordict: TensorDictBase, rows: torch.Tensor,
              action: torch.Tensor) -> None:
-        if not bool(mask.any()):
+        """Fill ``action`` at ``rows`` (integer indices) from ``group``'s policy on ``view``.
+
+        Integer indices and ``index_select`` / ``index_copy_`` cost less than boolean masks, and
+        the policy's input is built on its device directly (no ``.to`` pass over a TensorDict).
+        """
+        count = rows.numel()
+        if count == 0:
             return
-        rows = TensorDict(
-            {"state": tensordict[view, "state"][mask], "occupancy": tensordict[view, "occupancy"][mask]},
-            batch_size=[int(mask.sum())],
-        ).to(self.device)
-        action[mask] = self.policies[group](rows)["action"].to(action.device, torch.float32)
+        state, occupancy = tensordict[view, "state"], tensordict[view, "occupancy"]
+        if count != state.shape[0]:
+            state, occupancy = state.index_select(0, rows), occupancy.index_select(0, rows)
+        if state.device != self.device:
+            state, occupancy = state.to(self.device), occupancy.to(self.device)
+        inputs = TensorDict({"state": state, "occupancy": occupancy}, batch_size=[count])
+        out = self.policies[group](inputs)["action"].to(action.device, torch.float32)
+        action.index_copy_(0, rows, out)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         phase = tensordict["phase"]
+        # One integer per row: the acting teacher's index, or n_teachers for the student.
+        acting = torch.where(phase == 0, tensordict["teacher_index"], self.n_teachers)
         action = torch.zeros(*phase.shape, 2, device=phase.device)
         for k in range(self.n_teachers):
-            mask = (phase == 0) & (tensordict["teacher_index"] == k)
-            self._act(teacher_group(k), "teacher", tensordict, mask, action)
-        self._act(STUDENT_GROUP, "student", tensordict, phase == 1, action)
+            self._act(teacher_group(k), "teacher", tensordict, (acting == k).nonzero().view(-1), action)
+        student_rows = (acting == self.n_teachers).nonzero().view(-1)
+        self._act(STUDENT_GROUP, "student", tensordict, student_rows, action)
         tensordict.set("action", action)
         return tensordict
 
 
 def make_collector(env: TeacherStudentBatchEnv, policy: CurriculumPolicy,
                    frames_per_batch: int) -> Collector:
-    """A TorchRL collector over the batched games; ``frames_per_batch`` counts turns of all games."""
+    """A TorchRL collector over the batched games; ``frames_per_batch`` counts turns of all games.
+
+    Each batch is the collector's own buffer, overwritten by the next one (``return_same_td``):
+    this saves a copy of every batch (the maps make it tens of MB), and
+    :class:`amtc.data.TrialAssembler` copies whatever it keeps. Clone a batch to hold on to it.
+    """
     return Collector(
         env,
         policy,
         frames_per_batch=frames_per_batch,
         total_frames=-1,
         split_trajs=False,
+        return_same_td=True,
         auto_register_policy_transforms=False,
     )

@@ -141,12 +141,13 @@ class TrialAssembler:
         return trials
 
     def state_dict(self) -> dict:
-        return {"pending": [None if rows is None else rows.to_dict() for rows in self._pending]}
+        """Rows of unfinished trials, game by game (for an exact resume)."""
+        return {"pending": [None if rows is None else rows.clone() for rows in self._pending]}
 
     def load_state_dict(self, state: dict) -> None:
-        self._pending = [
-            None if rows is None else TensorDict.from_dict(rows) for rows in state["pending"]
-        ]
+        if len(state["pending"]) != len(self._pending):
+            raise ValueError(f"saved assembler has {len(state['pending'])} games, this one {len(self._pending)}")
+        self._pending = [None if rows is None else rows.clone() for rows in state["pending"]]
 
 
 def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:

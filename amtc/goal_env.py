@@ -85,6 +85,8 @@ class GoalReachingEnv(gym.Env):
         self.goal: tuple[float, float] = (0.0, 0.0)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
         super().reset(seed=seed)
         options = dict(options or {})
         goal = options.pop("goal", None)
@@ -131,6 +133,14 @@ class GoalReachingEnv(gym.Env):
             "success": distance <= self.success_radius,
             "goal": np.asarray(self.goal, dtype=np.float32),
         }
+
+    def state_dict(self) -> dict:
+        """The attempt in progress, world included, for an exact resume."""
+        return {"world": self.world.state_dict(), "goal": self.goal}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.world.load_state_dict(state["world"])
+        self.goal = tuple(state["goal"])
 
     def render(self):
         if self.render_mode == "rgb_array":

@@ -143,6 +143,8 @@ current trial), ``goal`` (``(x, y)``, ``None`` until set), ``start_position``,
 at the start position), ``n_trials``, ``teachers`` (the teacher agents' names, in order; the
 student is ``STUDENT``, ``"student_0"``), and ``world`` (the :class:`~amtc.world.CarWorld`). Once
 a trial ends they describe the next one; after the episode's end, the last one.
+``state_dict()`` / ``load_state_dict()`` save and restore the game mid-episode (physics, the
+trial's start snapshot, the world's generator and the episode's bookkeeping) for an exact resume.
 
 ### Version History
 
@@ -151,6 +153,7 @@ a trial ends they describe the next one; after the episode's end, the last one.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from typing import Any
@@ -474,6 +477,27 @@ class raw_env(AECEnv):
             start=self._start_position,
             paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)),
         )
+
+    # Saving to disk ---------------------------------------------------------------------------
+
+    _EPISODE_STATE = (
+        "agents", "rewards", "_cumulative_rewards", "terminations", "truncations", "infos",
+        "agent_selection", "_frozen", "_episode_over", "_trial", "_teacher_index", "_phase",
+        "_phase_step", "_goal", "_teacher_path", "_start_position", "_goal_parts",
+    )
+
+    def state_dict(self) -> dict:
+        """The game mid-episode, world and trial start included, for an exact resume."""
+        return {
+            "world": self.world.state_dict(snapshots=[self._start]),
+            "episode": copy.deepcopy({name: getattr(self, name) for name in self._EPISODE_STATE}),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue from :meth:`state_dict` of a game built with the same arguments."""
+        (self._start,) = self.world.load_state_dict(state["world"])
+        for name, value in copy.deepcopy(state["episode"]).items():
+            setattr(self, name, value)
 
     def close(self) -> None:
         """Free the physics client; safe to call more than once."""

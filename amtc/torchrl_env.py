@@ -16,9 +16,17 @@ Keys of each row (batch ``[num_games]``), at the root (the state an agent acts i
 - ``phase`` (0 teacher, 1 student), ``teacher_index`` (acting or goal-setting teacher),
   ``trial`` (index in the episode).
 - ``trial_done``, ``success``, ``student_reward``, ``teacher_reward``, ``final_distance``: the
-  trial's outcome, set on the step that ends it.
+  trial's outcome, set on the step that ends it; ``episode_done``: the step ends an episode
+  (N * m trials).
 - ``action`` (2,): the acting agent's action. ``reward`` is the student's reward; ``done`` /
-  ``terminated`` mark the end of an episode (N * m trials), after which the game is reset.
+  ``terminated`` mark where the game must be reset: the end of an episode, or in the
+  no-curriculum games the end of each trial (so ``next`` keeps where the attempt ended and the
+  reset brings the next goal).
+
+Only the views the data reads are built: under ``next``, the view of the agent that acted and
+of the agent that acts next; the root is the previous ``next``, so it holds the acting agent's
+view (the one ``phase`` names). Any other view is zeros (in the no-curriculum games the teacher
+view always is).
 
 With ``curriculum="none"`` the games are :class:`amtc.goal_env.GoalReachingEnv` s played
 ``n_trials`` goals per episode (the no-curriculum baseline): every row is a student row.
@@ -49,27 +57,35 @@ class _GoalGame:
         self.env = GoalReachingEnv(**kwargs)
         self.n_trials = n_trials
         self.teachers: list[str] = []
+        self.trial = 0
 
     def reset(self, seed: int | None = None) -> None:
         self.trial = 0
         self.observation, _ = self.env.reset(seed=seed)
 
+    def next_trial(self) -> None:
+        """A new goal (and start) from the env's generator: the next trial of the episode."""
+        self.observation, _ = self.env.reset()
+
     def step(self, action: np.ndarray) -> dict[str, Any]:
-        observation, reward, terminated, truncated, info = self.env.step(action)
-        outcome = {"trial_done": terminated or truncated, "success": terminated,
-                   "student_reward": float(reward), "distance": info["distance"]}
-        self.final_observation = observation
+        """One step; after the last step of a trial, ``observation`` is where it ended."""
+        self.observation, reward, terminated, truncated, info = self.env.step(action)
         if terminated or truncated:
             self.trial += 1
-            if self.trial < self.n_trials:
-                self.observation, _ = self.env.reset()
-        else:
-            self.observation = observation
-        return outcome
+        return {"trial_done": terminated or truncated, "success": terminated,
+                "student_reward": float(reward), "distance": info["distance"]}
 
     @property
     def episode_over(self) -> bool:
         return self.trial >= self.n_trials
+
+    def state_dict(self) -> dict:
+        return {"env": self.env.state_dict(), "trial": self.trial, "observation": self.observation}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.env.load_state_dict(state["env"])
+        self.trial = state["trial"]
+        self.observation = state["observation"]
 
     def close(self) -> None:
         self.env.close()
@@ -92,7 +108,7 @@ def _spec(num_games: int, device) -> Composite:
             shape=(num_games,),
         ),
         phase=index(), teacher_index=index(), trial=index(),
-        trial_done=flag(), success=flag(),
+        trial_done=flag(), success=flag(), episode_done=flag(),
         student_reward=number(), teacher_reward=number(), final_distance=number(),
         shape=(num_games,),
     )
@@ -123,6 +139,7 @@ class TeacherStudentBatchEnv(EnvBase):
             self.games = [teacher_student_v0.raw_env(**game_kwargs) for _ in range(num_games)]
         self._seed = seed
         self._resets = 0
+        self._restored = False
         self.observation_spec = _spec(num_games, device)
         self.action_spec = Bounded(
             torch.as_tensor(ACTION_LOW).expand(num_games, 2),
@@ -134,46 +151,57 @@ class TeacherStudentBatchEnv(EnvBase):
 
     # Game access ----------------------------------------------------------------------------
 
-    def _observe(self, index: int) -> dict[str, Any]:
-        """The row of one game as it stands now (outcome fields neutral)."""
+    def _observe(self, index: int, phases: set[int]) -> dict[str, Any]:
+        """The row of one game as it stands now (outcome fields neutral).
+
+        Only the views of ``phases`` (0 teacher, 1 student) are observed; the other is ``None``
+        (zeros in the batch): observing both every turn cost about 25 us a turn, for maps that
+        nothing reads.
+        """
         game = self.games[index]
         if self.curriculum == "none":
             student = game.observation
-            teacher = {"state": student["state"][:7], "occupancy": student["occupancy"][:2]}
+            teacher = None
             phase, teacher_index = 1, 0
         else:
-            teacher = game.observe(game.teachers[game.teacher_index])
-            student = game.observe(_STUDENT)
             phase, teacher_index = game.phase, game.teacher_index
+            teacher = game.observe(game.teachers[teacher_index]) if 0 in phases else None
+            student = game.observe(_STUDENT) if 1 in phases else None
         return {
             "teacher": teacher, "student": student, "phase": phase,
             "teacher_index": teacher_index, "trial": game.trial,
-            "trial_done": False, "success": False, "student_reward": 0.0,
+            "trial_done": False, "success": False, "episode_done": False, "student_reward": 0.0,
             "teacher_reward": 0.0, "final_distance": 0.0,
         }
 
     def _reset_game(self, index: int) -> None:
         game = self.games[index]
-        game.reset(seed=self._seed + 1_000_003 * index + self._resets)
-        self._resets += 1
-        self._rows[index] = self._observe(index)
+        if self.curriculum == "none" and 0 < game.trial < game.n_trials:
+            game.next_trial()
+        else:
+            game.reset(seed=self._seed + 1_000_003 * index + self._resets)
+            self._resets += 1
+        self._rows[index] = self._observe(index, {1 if self.curriculum == "none" else game.phase})
 
     def _step_game(self, index: int, action: np.ndarray) -> tuple[dict[str, Any], bool]:
+        """The game's row after one turn, and whether the TorchRL episode ends (a reset is due).
+
+        In the no-curriculum games every trial is a TorchRL episode of its own, so the reset
+        brings the next goal while ``next`` keeps where the attempt ended.
+        """
         game = self.games[index]
         if self.curriculum == "none":
             outcome = game.step(action)
-            row = self._observe(index)
-            if outcome["trial_done"]:
-                final = game.final_observation
-                row["student"] = final
-                row["teacher"] = {"state": final["state"][:7], "occupancy": final["occupancy"][:2]}
+            row = self._observe(index, {1})
             row.update(trial_done=outcome["trial_done"], success=outcome["success"],
-                       student_reward=outcome["student_reward"], final_distance=outcome["distance"])
-            return row, game.episode_over
+                       student_reward=outcome["student_reward"], final_distance=outcome["distance"],
+                       episode_done=game.episode_over)
+            return row, outcome["trial_done"]
+        acted = game.phase
         teacher = game.teachers[game.teacher_index]
         game.step(action)
         info = game.infos[_STUDENT] if game.agents else {}
-        row = self._observe(index)
+        row = self._observe(index, {acted, game.phase})
         if info.get("trial_done", False):
             row.update(
                 trial_done=True, success=info["success"],
@@ -182,46 +210,64 @@ class TeacherStudentBatchEnv(EnvBase):
                 final_distance=info["distance"],
             )
         episode_over = all(game.terminations.values())
+        row["episode_done"] = episode_over
         return row, episode_over
 
     # TorchRL --------------------------------------------------------------------------------
 
-    def _stack(self) -> TensorDict:
+    def _stack(self, done: list[bool] | None = None) -> TensorDict:
+        """The rows as one TensorDict, with ``reward`` / ``done`` / ``terminated`` from ``done``.
+
+        Each column is filled into one new array (a view that is ``None`` stays zeros), with
+        no per-row tensors, and the TensorDict is built once, on the env's device (a nested
+        build or a ``.to`` pass costs several times more). The arrays are new each step: the
+        collector keeps every step's tensors until it stacks the batch.
+        """
         rows = self._rows
-        def column(key, dtype, group=None):
-            values = [row[group][key] if group else row[key] for row in rows]
-            return torch.as_tensor(np.stack(values) if group else np.asarray(values), dtype=dtype)
         n = len(rows)
+        views = {}
+        for group, size, channels in (("teacher", 7, 2), ("student", 9, 3)):
+            state = np.zeros((n, size), np.float32)
+            occupancy = np.zeros((n, channels, MAP_PIXELS, MAP_PIXELS), np.uint8)
+            for i, row in enumerate(rows):
+                view = row[group]
+                if view is not None:
+                    state[i] = view["state"]
+                    occupancy[i] = view["occupancy"]
+            views[group] = {"state": torch.from_numpy(state), "occupancy": torch.from_numpy(occupancy)}
+        index = torch.tensor([(r["phase"], r["teacher_index"], r["trial"]) for r in rows],
+                             dtype=torch.int64)
+        flags = torch.tensor([(r["trial_done"], r["success"], r["episode_done"]) for r in rows],
+                             dtype=torch.bool)
+        numbers = torch.tensor([(r["student_reward"], r["teacher_reward"], r["final_distance"])
+                                for r in rows], dtype=torch.float32)
+        done_flags = torch.tensor([False] * n if done is None else done, dtype=torch.bool).reshape(n, 1)
         td = TensorDict(
             {
-                "teacher": {"state": column("state", torch.float32, "teacher"),
-                            "occupancy": column("occupancy", torch.uint8, "teacher")},
-                "student": {"state": column("state", torch.float32, "student"),
-                            "occupancy": column("occupancy", torch.uint8, "student")},
-                "phase": column("phase", torch.int64),
-                "teacher_index": column("teacher_index", torch.int64),
-                "trial": column("trial", torch.int64),
-                "trial_done": column("trial_done", torch.bool).reshape(n, 1),
-                "success": column("success", torch.bool).reshape(n, 1),
-                "student_reward": column("student_reward", torch.float32).reshape(n, 1),
-                "teacher_reward": column("teacher_reward", torch.float32).reshape(n, 1),
-                "final_distance": column("final_distance", torch.float32).reshape(n, 1),
+                **views,
+                "phase": index[:, 0], "teacher_index": index[:, 1], "trial": index[:, 2],
+                "trial_done": flags[:, 0:1], "success": flags[:, 1:2], "episode_done": flags[:, 2:3],
+                "student_reward": numbers[:, 0:1], "teacher_reward": numbers[:, 1:2],
+                "final_distance": numbers[:, 2:3],
+                "done": done_flags, "terminated": done_flags.clone(),
             },
-            batch_size=[n],
+            batch_size=[n], device=self.device,
         )
-        return td.to(self.device) if self.device is not None else td
+        if done is not None:
+            td.set("reward", numbers[:, 0:1].clone())
+        return td
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict["_reset"].reshape(-1).tolist()
+        if mask is None and self._restored:
+            self._restored = False
+            mask = [False] * len(self.games)
         for index in range(len(self.games)):
             if mask is None or mask[index]:
                 self._reset_game(index)
-        td = self._stack()
-        done = torch.zeros(len(self.games), 1, dtype=torch.bool, device=self.device)
-        td.update({"done": done, "terminated": done.clone()})
-        return td
+        return self._stack()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         actions = tensordict["action"].detach().cpu().numpy()
@@ -230,11 +276,23 @@ class TeacherStudentBatchEnv(EnvBase):
             row, episode_over = self._step_game(index, actions[index])
             self._rows[index] = row
             done.append(episode_over)
-        td = self._stack()
-        done_tensor = torch.tensor(done, dtype=torch.bool, device=self.device).reshape(-1, 1)
-        td.update({"reward": td["student_reward"].clone(), "done": done_tensor,
-                   "terminated": done_tensor.clone()})
-        return td
+        return self._stack(done)
+
+    def state_dict(self) -> dict:
+        """Every game mid-episode and the rows they last produced, for an exact resume."""
+        return {"games": [game.state_dict() for game in self.games], "rows": self._rows,
+                "seed": self._seed, "resets": self._resets}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue from :meth:`state_dict`: the next full reset hands back the saved rows
+        instead of starting new episodes, so a new collector picks up where the old one was."""
+        if len(state["games"]) != len(self.games):
+            raise ValueError(f"saved env has {len(state['games'])} games, this one {len(self.games)}")
+        for game, saved in zip(self.games, state["games"]):
+            game.load_state_dict(saved)
+        self._rows = state["rows"]
+        self._seed, self._resets = state["seed"], state["resets"]
+        self._restored = True
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = 0 if seed is None else int(seed)

@@ -23,8 +23,10 @@ import argparse
 import collections
 import logging
 import math
+import signal
 import sys
 import time
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--config", default=None, help="a preset name or a YAML file (default: default)")
     parser.add_argument("--out", default=None, help="run folder (default: runs/<preset>-seed<seed>)")
+    parser.add_argument("--resume", default=None, metavar="RUN_DIR",
+                        help="continue a stopped run from its newest checkpoint")
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
     return parser.parse_args(argv)
 
@@ -191,132 +195,245 @@ def _mean(values) -> float | None:
 
 # The run -------------------------------------------------------------------------------------
 
+CHECKPOINT_FORMAT = 1
+CHECKPOINTS_KEPT = 2
 
-def train(config: Config, out: str | Path) -> Path:
+
+@dataclass
+class TrainState:
+    """Counters and running statistics of a run: what a checkpoint needs besides the learners."""
+
+    n_teachers: int
+    episodes: int = 0
+    env_steps: int = 0
+    teacher_steps: int = 0
+    student_steps: int = 0
+    gradient_steps: int = 0
+    wall_time: float = 0.0
+    warming_up: bool = True
+    next_eval: int = 0
+    next_checkpoint: int = 0
+    last_success: float = float("nan")
+    student_rewards: collections.deque = field(default_factory=lambda: collections.deque(maxlen=100))
+    teacher_rewards: list = field(default_factory=list)
+    goal_distances: collections.deque = field(default_factory=lambda: collections.deque(maxlen=100))
+    losses: dict = field(default_factory=lambda: collections.defaultdict(list))
+
+    def __post_init__(self):
+        if not self.teacher_rewards:
+            self.teacher_rewards = [collections.deque(maxlen=100) for _ in range(self.n_teachers)]
+
+    def state_dict(self) -> dict:
+        """Plain containers only, so a checkpoint loads whatever module runs as ``__main__``."""
+        state = {f.name: getattr(self, f.name) for f in fields(self)}
+        state["losses"] = dict(self.losses)
+        return state
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> "TrainState":
+        restored = cls(**state)
+        restored.losses = collections.defaultdict(list, state["losses"])
+        return restored
+
+    def record(self, trial: Trial, curriculum: str) -> None:
+        self.student_rewards.append(trial.record.student_reward)
+        if curriculum != "none":
+            self.teacher_rewards[trial.record.teacher_index].append(trial.record.teacher_reward)
+        self.goal_distances.append(trial.record.goal_distance)
+
+    def metrics_row(self, results: dict[str, EvalResult]) -> dict:
+        train_result, track = results["train"], results.get("racetrack")
+        row = {
+            "episode": self.episodes, "env_steps": self.env_steps,
+            "teacher_env_steps": self.teacher_steps, "student_env_steps": self.student_steps,
+            "gradient_steps": self.gradient_steps, "wall_time": round(self.wall_time, 3),
+            "success_rate": train_result.success_rate,
+            "racetrack_success_rate": track.success_rate if track else None,
+            "final_distance": train_result.final_distance,
+            "racetrack_final_distance": track.final_distance if track else None,
+            "steps_to_goal": None if math.isnan(train_result.steps_to_goal) else train_result.steps_to_goal,
+            "student_reward_last100": _mean(self.student_rewards),
+            "teacher_reward_last100": _mean(v for q in self.teacher_rewards for v in q),
+            "goal_distance": _mean(self.goal_distances),
+            "loss_student_actor": _mean(self.losses["student_loss_actor"]),
+            "loss_student_critic": _mean(self.losses["student_loss_qvalue"]),
+            "loss_bc": _mean(self.losses["student_loss_bc"]),
+            "loss_teacher_actor": _mean(self.losses["teacher_loss_actor"]),
+            "loss_teacher_critic": _mean(self.losses["teacher_loss_qvalue"]),
+        }
+        for k, rewards in enumerate(self.teacher_rewards):
+            row[f"teacher_{k}_reward_last100"] = _mean(rewards)
+        return row
+
+
+def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent], buffers: dict,
+                    env: TeacherStudentBatchEnv, assembler: TrialAssembler) -> Path:
+    """Everything the run needs to continue exactly, written atomically; older ones pruned."""
+    path = run.checkpoint_path(state.episodes)
+    atomic_torch_save({
+        "format": CHECKPOINT_FORMAT,
+        "config": config_to_dict(run.config),
+        "state": state.state_dict(),
+        "agents": {group: agent.state_dict() for group, agent in agents.items()},
+        "buffers": {group: buffer.state_dict() for group, buffer in buffers.items()},
+        "env": env.state_dict(),
+        "assembler": assembler.state_dict(),
+        "torch_rng": torch.get_rng_state(),
+    }, path)
+    kept = sorted(run.checkpoints.glob("episode_*.pt"))
+    for old in kept[:-CHECKPOINTS_KEPT]:
+        old.unlink()
+    return path
+
+
+def load_checkpoint(run: RunDir) -> dict:
+    """The newest checkpoint of a run; a clear error when there is none or it is unreadable."""
+    latest = run.latest_checkpoint()
+    if latest is None:
+        raise FileNotFoundError(f"{run.checkpoints} holds no checkpoint to resume from")
+    _, path = latest
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as error:
+        raise ValueError(f"checkpoint {path} is corrupt or unreadable: {error}") from error
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"checkpoint {path} is not a format-{CHECKPOINT_FORMAT} amtc checkpoint")
+    return checkpoint
+
+
+class _StopRequest:
+    """Turns SIGINT into a flag read between batches, so the run stops at a clean point."""
+
+    def __init__(self):
+        self.requested = False
+
+    def __enter__(self):
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+        logger.warning("interrupt received: finishing this batch, then saving a checkpoint")
+
+    def __exit__(self, *exc):
+        signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple[Path, bool]:
+    """Run (or with ``resume``, continue) training; returns the run folder and whether it finished."""
+    if resume:
+        run = RunDir.open(out)
+        config = run.config
+        checkpoint = load_checkpoint(run)
+    else:
+        run = RunDir.create(out, config)
+        checkpoint = None
     device = resolve_device(config)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    run = RunDir.create(out, config)
     env = make_env(config)
     agents = make_agents(config, device)
     buffers = make_buffers(config)
     eval_sets = make_eval_sets(config)
-    warming_up = config.collector.warmup_episodes > 0
-    policy = CurriculumPolicy(make_policies(config, agents, explore=not warming_up),
+    assembler = TrialAssembler(config.collector.num_envs)
+    state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
+                       next_eval=config.eval.every_episodes,
+                       next_checkpoint=config.log.checkpoint_every_episodes)
+    if checkpoint is not None:
+        for group, agent in agents.items():
+            agent.load_state_dict(checkpoint["agents"][group])
+        for group, buffer in buffers.items():
+            buffer.load_state_dict(checkpoint["buffers"][group])
+        env.load_state_dict(checkpoint["env"])
+        assembler.load_state_dict(checkpoint["assembler"])
+        state = TrainState.from_state_dict(checkpoint["state"])
+        run.metrics.truncate_after(state.episodes)
+        logger.info("resuming %s after episode %d", run.path, state.episodes)
+    policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
                               config.game.n_teachers, device=device)
     collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
-    collector.set_seed(config.seed)
-    assembler = TrialAssembler(config.collector.num_envs)
+    if checkpoint is not None:
+        torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
     tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
+    bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
+               disable=not config.log.progress_bar)
+    started = time.perf_counter() - state.wall_time
+    finished = False
 
-    n_teachers = config.game.n_teachers
-    student_rewards = collections.deque(maxlen=100)
-    teacher_rewards = [collections.deque(maxlen=100) for _ in range(n_teachers)]
-    goal_distances = collections.deque(maxlen=100)
-    losses: dict[str, list[float]] = collections.defaultdict(list)
-    episodes = env_steps = teacher_steps = student_steps = gradient_steps = 0
-    next_eval = config.eval.every_episodes
-    next_checkpoint = config.log.checkpoint_every_episodes
-    started = time.perf_counter()
-    bar = tqdm(total=config.episodes, unit="episode", disable=not config.log.progress_bar)
-    last_success = float("nan")
-
-    for batch in collector:
-        env_steps += batch.numel()
-        teacher_steps += int((batch["phase"] == 0).sum())
-        student_steps += int((batch["phase"] == 1).sum())
-        trials = assembler.add(batch)
-        for trial in trials:
-            store(trial, buffers)
-            record = trial.record
-            student_rewards.append(record.student_reward)
-            if config.game.curriculum != "none":
-                teacher_rewards[record.teacher_index].append(record.teacher_reward)
-            goal_distances.append(record.goal_distance)
-        if not warming_up:
+    with _StopRequest() as stop_request:
+        for batch in collector:
+            state.env_steps += batch.numel()
+            state.teacher_steps += int((batch["phase"] == 0).sum())
+            state.student_steps += int((batch["phase"] == 1).sum())
+            trials = assembler.add(batch)
             for trial in trials:
-                group = teacher_group(trial.record.teacher_index)
-                if group in agents:
-                    for key, value in update(agents[group], buffers[group], config.td3.gradient_steps).items():
-                        losses[f"teacher_{key}"].append(value)
-                student_losses = update(agents[STUDENT_GROUP], buffers[STUDENT_GROUP],
-                                        config.td3.gradient_steps, buffers["trace"])
-                for key, value in student_losses.items():
-                    losses[f"student_{key}"].append(value)
-                gradient_steps += config.td3.gradient_steps * 2
-        finished = int(batch["next", "done"].sum())
-        episodes += finished
-        bar.update(finished)
-        if warming_up and episodes >= config.collector.warmup_episodes:
-            warming_up = False
-            policy.policies = make_policies(config, agents, explore=True)
-        stop = episodes >= config.episodes or (config.env_steps is not None and env_steps >= config.env_steps)
-        if episodes >= next_eval or stop:
-            next_eval = (episodes // config.eval.every_episodes + 1) * config.eval.every_episodes
-            results = evaluate(agents, eval_sets, config, device)
-            train_result, track = results["train"], results.get("racetrack")
-            last_success = train_result.success_rate
-            row = {
-                "episode": episodes, "env_steps": env_steps, "teacher_env_steps": teacher_steps,
-                "student_env_steps": student_steps, "gradient_steps": gradient_steps,
-                "wall_time": round(time.perf_counter() - started, 3),
-                "success_rate": train_result.success_rate,
-                "racetrack_success_rate": track.success_rate if track else None,
-                "final_distance": train_result.final_distance,
-                "racetrack_final_distance": track.final_distance if track else None,
-                "steps_to_goal": None if math.isnan(train_result.steps_to_goal) else train_result.steps_to_goal,
-                "student_reward_last100": _mean(student_rewards),
-                "teacher_reward_last100": _mean(v for q in teacher_rewards for v in q),
-                "goal_distance": _mean(goal_distances),
-                "loss_student_actor": _mean(losses["student_loss_actor"]),
-                "loss_student_critic": _mean(losses["student_loss_qvalue"]),
-                "loss_bc": _mean(losses["student_loss_bc"]),
-                "loss_teacher_actor": _mean(losses["teacher_loss_actor"]),
-                "loss_teacher_critic": _mean(losses["teacher_loss_qvalue"]),
-            }
-            for k in range(n_teachers):
-                row[f"teacher_{k}_reward_last100"] = _mean(teacher_rewards[k])
-            run.metrics.append(row)
-            losses.clear()
-            if tb is not None:
-                for key, value in row.items():
-                    if key != "episode" and value is not None:
-                        tb.log_scalar(key, float(value), step=episodes)
-        if episodes >= next_checkpoint or stop:
-            next_checkpoint = (episodes // config.log.checkpoint_every_episodes + 1) * config.log.checkpoint_every_episodes
-            save_checkpoint(run, episodes, agents)
-        bar.set_postfix(success=f"{last_success:.2f}",
-                        steps_per_s=f"{env_steps / (time.perf_counter() - started):.0f}")
-        if stop:
-            break
+                store(trial, buffers)
+                state.record(trial, config.game.curriculum)
+            if not state.warming_up:
+                for trial in trials:
+                    group = teacher_group(trial.record.teacher_index)
+                    learners = [(group, "teacher", None)] if group in agents else []
+                    learners.append((STUDENT_GROUP, "student", buffers["trace"]))
+                    for name, prefix, trace in learners:
+                        step_losses = update(agents[name], buffers[name], config.td3.gradient_steps, trace)
+                        for key, value in step_losses.items():
+                            state.losses[f"{prefix}_{key}"].append(value)
+                        if step_losses:
+                            state.gradient_steps += config.td3.gradient_steps
+            done = int(batch["next", "episode_done"].sum())
+            state.episodes += done
+            bar.update(done)
+            state.wall_time = time.perf_counter() - started
+            if state.warming_up and state.episodes >= config.collector.warmup_episodes:
+                state.warming_up = False
+                policy.policies = make_policies(config, agents, explore=True)
+            finished = state.episodes >= config.episodes or (
+                config.env_steps is not None and state.env_steps >= config.env_steps)
+            if state.episodes >= state.next_eval or finished:
+                every = config.eval.every_episodes
+                state.next_eval = (state.episodes // every + 1) * every
+                results = evaluate(agents, eval_sets, config, device)
+                state.last_success = results["train"].success_rate
+                row = state.metrics_row(results)
+                run.metrics.append(row)
+                state.losses.clear()
+                if tb is not None:
+                    for key, value in row.items():
+                        if key != "episode" and value is not None:
+                            tb.log_scalar(key, float(value), step=state.episodes)
+            if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
+                every = config.log.checkpoint_every_episodes
+                state.next_checkpoint = (state.episodes // every + 1) * every
+                save_checkpoint(run, state, agents, buffers, env, assembler)
+            bar.set_postfix(success=f"{state.last_success:.2f}",
+                            steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
+            if finished or stop_request.requested:
+                break
     bar.close()
     collector.shutdown()
     env.close()
-    return run.path
-
-
-def save_checkpoint(run: RunDir, episode: int, agents: dict[str, TD3Agent]) -> Path:
-    """The networks, targets and optimisers of every agent, written atomically."""
-    path = run.checkpoint_path(episode)
-    atomic_torch_save({"episode": episode, "config": config_to_dict(run.config),
-                       "agents": {group: agent.state_dict() for group, agent in agents.items()}}, path)
-    return path
+    return run.path, finished
 
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     args = parse_args(argv)
     try:
-        config = load_config(args.config, overrides=args.overrides)
-    except (ValueError, FileNotFoundError) as error:
+        if args.resume:
+            if args.config or args.overrides or args.out:
+                raise ValueError("--resume takes only the run folder; its saved config is used")
+            path, finished = train(None, args.resume, resume=True)
+        else:
+            config = load_config(args.config, overrides=args.overrides)
+            out = args.out or f"runs/{Path(args.config or 'default').stem}-seed{config.seed}"
+            path, finished = train(config, out)
+    except (ValueError, FileNotFoundError, FileExistsError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    out = args.out or f"runs/{Path(args.config or 'default').stem}-seed{config.seed}"
-    try:
-        path = train(config, out)
-    except FileExistsError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    if not finished:
+        logger.info("stopped; continue with: python -m amtc.train --resume %s", path)
+        return 130
     logger.info("run written to %s", path)
     return 0
 

@@ -24,6 +24,8 @@ No agents and no rewards live here; the games in :mod:`amtc.goal_env` and
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 import weakref
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -275,6 +277,76 @@ class CarWorld:
         self._refresh()
         self.path = list(snapshot.path)
         self.steps = snapshot.steps
+
+    # Saving to disk ---------------------------------------------------------------------------
+
+    def _bullet_bytes(self) -> bytes:
+        """The physics state now, as the bytes of a ``.bullet`` file."""
+        handle, path = tempfile.mkstemp(suffix=".bullet")
+        os.close(handle)
+        try:
+            p.saveBullet(path, physicsClientId=self.client)
+            with open(path, "rb") as file:
+                return file.read()
+        finally:
+            os.unlink(path)
+
+    def _restore_bullet(self, data: bytes) -> None:
+        handle, path = tempfile.mkstemp(suffix=".bullet")
+        try:
+            with os.fdopen(handle, "wb") as file:
+                file.write(data)
+            p.restoreState(fileName=path, physicsClientId=self.client)
+        finally:
+            os.unlink(path)
+
+    def state_dict(self, snapshots: Sequence[Snapshot] = ()) -> dict:
+        """Everything needed to continue this world exactly in another process.
+
+        ``snapshots`` taken from this world are saved too; :meth:`load_state_dict` returns them
+        as new snapshots of the world it loads into, in the same order.
+        """
+        self._check_alive()
+        now = self.snapshot()
+        saved_snapshots = []
+        for snap in snapshots:
+            self.restore(snap)
+            saved_snapshots.append({"physics": self._bullet_bytes(), "layout": snap.layout,
+                                    "path": list(snap.path), "steps": snap.steps})
+        self.restore(now)
+        return {
+            "physics": self._bullet_bytes(),
+            "layout": self.layout,
+            "path": list(self.path),
+            "steps": self.steps,
+            "rng": self.rng.bit_generator.state,
+            "bodies": {key: len(pool) for key, pool in self._boxes.items()},
+            "snapshots": saved_snapshots,
+        }
+
+    def load_state_dict(self, state: dict) -> list[Snapshot]:
+        """Continue from :meth:`state_dict` (of a world built with the same arguments)."""
+        self._check_alive()
+        bodies = {key: len(pool) for key, pool in self._boxes.items()}
+        if bodies != state["bodies"]:
+            raise ValueError(
+                f"saved world has obstacle bodies {state['bodies']}, this world {bodies}: "
+                "build it with the same layout argument"
+            )
+        snapshots = []
+        for saved in state["snapshots"]:
+            self._restore_bullet(saved["physics"])
+            self._place_layout(saved["layout"])
+            snap = self.snapshot()
+            snap.path, snap.steps = list(saved["path"]), saved["steps"]
+            snapshots.append(snap)
+        self._restore_bullet(state["physics"])
+        self._place_layout(state["layout"])
+        self._refresh()
+        self.path = list(state["path"])
+        self.steps = state["steps"]
+        self.rng.bit_generator.state = state["rng"]
+        return snapshots
 
     # Observations ----------------------------------------------------------------------------
 

@@ -3,8 +3,11 @@
 (1) the raw AEC game under uniform random actions (one game, the acting agent observed each
 turn); (2) TorchRL's generic ``PettingZooWrapper`` over one game with a ``Collector`` and a random
 policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over ``num_envs`` games with a
-``Collector`` and the real exploration policies (light networks). Goal: (3) >= 50% of (1).
-Run: ``python -m benchmarks.collection_speed``. torch runs on one thread, as in training.
+``Collector`` and the real exploration policies (light networks), for each ``--num-envs``;
+(4) the same at the largest ``num_envs`` with uniform random actions instead of the networks,
+which separates the networks' cost from the adapter's and the collector's. Goal: (3) >= 50% of
+(1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32]``. torch runs on one
+thread, as in training.
 """
 
 from __future__ import annotations
@@ -61,40 +64,47 @@ def _wrapper(batches: int, seed: int) -> float:
     return _collect(collector, batches)
 
 
-def _adapter(batches: int, seed: int, num_envs: int) -> float:
+def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True) -> float:
     config = load_config(None, [f"collector.num_envs={num_envs}", "game.layout=random",
                                 "game.teacher_steps=250", "game.student_steps=375", f"seed={seed}"])
     torch.manual_seed(seed)
     agents = make_agents(config, torch.device("cpu"))
     env = make_env(config)
-    policy = CurriculumPolicy(make_policies(config, agents, explore=True), config.game.n_teachers)
+    policy = CurriculumPolicy(make_policies(config, agents, explore=explore), config.game.n_teachers)
     return _collect(make_collector(env, policy, frames_per_batch=num_envs * 32), batches)
 
 
-def measure(repeats: int = 3, turns: int = 3000, batches: int = 10, num_envs: int = 8) -> dict[str, float]:
+def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
+            num_envs: tuple[int, ...] = (8, 32)) -> dict[str, float]:
     torch.set_num_threads(1)
-    rates: dict[str, list[float]] = {"game": [], "wrapper": [], "adapter": []}
+    widest = max(num_envs)
+    rates: dict[str, list[float]] = {"game": [], "wrapper": [], "uniform": []}
+    rates |= {f"adapter_{n}": [] for n in num_envs}
     for repeat in range(repeats):
         rates["game"].append(_game(turns, repeat))
         rates["wrapper"].append(_wrapper(batches, repeat))
-        rates["adapter"].append(_adapter(batches, repeat, num_envs))
-    result = {name: statistics.median(values) for name, values in rates.items()}
-    result["adapter_over_game"] = result["adapter"] / result["game"]
-    result["wrapper_over_game"] = result["wrapper"] / result["game"]
-    return result
+        for n in num_envs:
+            rates[f"adapter_{n}"].append(_adapter(batches, repeat, n))
+        rates["uniform"].append(_adapter(batches, repeat, widest, explore=False))
+    return {name: statistics.median(values) for name, values in rates.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--num-envs", type=int, default=8)
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 32])
     args = parser.parse_args()
-    r = measure(args.repeats, num_envs=args.num_envs)
-    print(f"| collection | env steps/s (median of {args.repeats}) |\n|---|---|")
-    print(f"| (1) raw game, random actions | {r['game']:.0f} |")
-    print(f"| (2) PettingZooWrapper + Collector, random policy | {r['wrapper']:.0f} |")
-    print(f"| (3) lean adapter ({args.num_envs} games) + Collector, exploration policies | {r['adapter']:.0f} |")
-    print(f"\n(3)/(1) = {r['adapter_over_game']:.2f} (goal >= 0.50); (2)/(1) = {r['wrapper_over_game']:.2f}")
+    r = measure(args.repeats, num_envs=tuple(args.num_envs))
+    game, widest = r["game"], max(args.num_envs)
+    print(f"| collection | env steps/s (median of {args.repeats}) | / (1) |\n|---|---|---|")
+    rows = [("(1) raw game, random actions", game),
+            ("(2) PettingZooWrapper + Collector, random policy", r["wrapper"])]
+    rows += [(f"(3) lean adapter ({n} games) + Collector, exploration policies", r[f"adapter_{n}"])
+             for n in args.num_envs]
+    rows += [(f"(4) lean adapter ({widest} games) + Collector, uniform random actions", r["uniform"])]
+    for name, rate in rows:
+        print(f"| {name} | {rate:.0f} | {rate / game:.2f} |")
+    print("\nGoal: (3) / (1) >= 0.50.")
 
 
 if __name__ == "__main__":

@@ -75,6 +75,11 @@ def test_trace_is_the_teachers_path_relabelled_with_its_goal():
 
 def test_no_curriculum_games_give_student_trials_only():
     trials = collect_trials("none", n_teachers=1, goals_per_teacher=2, student_steps=9)
-    assert trials and all(t.teacher is None and t.trace is None for t in trials)
+    assert len(trials) >= 6 and all(t.teacher is None and t.trace is None for t in trials)
     for trial in trials:
         assert trial.record.goal_distance > 1.0
+        goals = trial.student["state"][:, 7:9]
+        assert torch.all(goals == goals[0]), "every row of a trial sees that trial's goal"
+        assert torch.all(trial.student["next", "state"][:, 7:9] == goals[0])
+        steps = trial.student.shape[0]
+        assert steps == 9 or trial.record.success

@@ -46,7 +46,8 @@ def test_smoke_preset_trains_end_to_end_through_the_cli(smoke_run):
 
 
 def test_same_seed_same_metrics(smoke_run, tmp_path):
-    again = train(load_config("smoke"), tmp_path / "again")
+    again, finished = train(load_config("smoke"), tmp_path / "again")
+    assert finished
     first = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(smoke_run)]
     second = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(again)]
     assert first == second

@@ -1,0 +1,182 @@
+"""All speed benchmarks in one process, one after another, written to one Markdown file.
+
+    python -m benchmarks.speed_suite                          # benchmarks/results/speed.md, a few minutes
+    python -m benchmarks.speed_suite --quick --out /tmp/speed.md   # a short check that it all runs
+
+Runs ``measure()`` of ``benchmarks/world_speed.py`` (physics, analytic maps, camera maps),
+``game_speed.py`` (the AEC game over the bare world), ``collection_speed.py`` (raw game, TorchRL's
+generic wrapper, the lean adapter) and ``update_speed.py`` (one TD3 update, TorchRL against plain
+PyTorch, paper and light networks), and writes their medians, the ratios and the goals of the
+earlier issues with the date and the machine. torch runs on one thread, as in training.
+``--quick`` uses tiny sizes: its figures are noisy and only show that the suite runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+from amtc.run_dir import atomic_write_bytes
+from benchmarks import collection_speed, game_speed, update_speed, world_speed
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "speed.md"
+
+PROFILES = {
+    "full": {
+        "world": dict(repeats=5, steps=2000),
+        "game": dict(repeats=5, steps=3000),
+        "collection": dict(repeats=3),
+        "update": [dict(network="paper", batch_size=512, repeats=3, updates=2),
+                   dict(network="light", batch_size=128, repeats=5, updates=4)],
+    },
+    "quick": {
+        "world": dict(repeats=1, steps=200),
+        "game": dict(repeats=1, steps=300),
+        "collection": dict(repeats=1, turns=300, batches=1, num_envs=2),
+        "update": [dict(network="light", batch_size=16, repeats=1, updates=2)],
+    },
+}
+
+
+def run_suite(profile: dict) -> dict:
+    """Every benchmark's ``measure()`` result, and the seconds each took."""
+    torch.set_num_threads(1)
+    results: dict = {"seconds": {}}
+    steps = [
+        ("world", lambda: world_speed.measure(**profile["world"])),
+        ("game", lambda: game_speed.measure(**profile["game"])),
+        ("collection", lambda: collection_speed.measure(**profile["collection"])),
+        ("update", lambda: [update_speed.measure(**kwargs) for kwargs in profile["update"]]),
+    ]
+    for name, measure in steps:
+        start = time.perf_counter()
+        results[name] = measure()
+        torch.set_num_threads(1)
+        results["seconds"][name] = time.perf_counter() - start
+    return results
+
+
+def _cpu_name() -> str:
+    """The CPU model from /proc/cpuinfo (Linux), else what ``platform`` knows."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        for line in cpuinfo.read_text(encoding="utf-8", errors="replace").splitlines():
+            if line.startswith("model name"):
+                return line.partition(":")[2].strip()
+    return platform.processor()
+
+
+def machine_info() -> dict:
+    return {"cores": os.cpu_count(), "platform": platform.platform(), "processor": _cpu_name(),
+            "python": platform.python_version(), "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads()}
+
+
+def _num(value, spec: str = ",.0f") -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
+def _goal(value, ok: bool | None) -> str:
+    return "n/a" if value is None else ("met" if ok else "NOT met")
+
+
+def _ratio_line(label: str, value, spec: str, goal: str, ok) -> str:
+    return f"- {label} = {_num(value, spec)} (goal {goal}: {_goal(value, ok)})"
+
+
+def render_markdown(results: dict, machine: dict, *, profile: str, command: str, date: str) -> str:
+    """The suite's figures as Markdown. A figure a benchmark no longer returns shows as n/a."""
+    world, game, collection, updates = results["world"], results["game"], results["collection"], results["update"]
+    w, c = world.get, collection.get
+    lines = [
+        "# Speed suite",
+        "",
+        f"- Date: {date}; command: `{command}` (profile `{profile}`"
+        + (", tiny sizes: noisy figures" if profile == "quick" else "") + ").",
+        f"- Machine: {machine['cores']} cores ({machine['processor'] or 'unknown CPU'}), {machine['platform']}, "
+        f"Python {machine['python']}, torch {machine['torch']} on {machine['torch_threads']} thread(s).",
+        "- Each benchmark ran in this one process, one after another; rates are medians over repeats.",
+        "",
+        f"## World (`python -m benchmarks.world_speed`, {results['seconds']['world']:.1f} s)",
+        "",
+        "| mode | steps/s |",
+        "|---|---:|",
+        f"| (a) physics alone | {_num(w('physics'))} |",
+        f"| (b) world + state + analytic map | {_num(w('analytic'))} |",
+        f"| (c) world + state + camera map (`p.getCameraImage`, 75 x 75) | {_num(w('camera'))} |",
+        "",
+        _ratio_line("(b) / (a)", w("analytic_over_physics"), ".2f", ">= 0.80",
+                    w("analytic_over_physics") is not None and w("analytic_over_physics") >= 0.80),
+        _ratio_line("(b) / (c)", w("analytic_over_camera"), ".1f", ">= 5",
+                    w("analytic_over_camera") is not None and w("analytic_over_camera") >= 5),
+        "",
+        f"## Game (`python -m benchmarks.game_speed`, CPU time, {results['seconds']['game']:.1f} s)",
+        "",
+        f"Median of {game.get('repeats')} x {game.get('steps')} steps, random actions.",
+        "",
+        "| run | steps/s | us/step |",
+        "|---|---:|---:|",
+        f"| world (step + state + occupancy) | {_num(game.get('world_steps_per_s'))} "
+        f"| {_num(game.get('world_us_per_step'), '.1f')} |",
+        f"| game (observe + step) | {_num(game.get('game_turns_per_s'))} | {_num(game.get('game_us_per_turn'), '.1f')} |",
+        "",
+        _ratio_line("game overhead over the world", game.get("overhead"), "+.1%", "<= +15%",
+                    game.get("overhead") is not None and game.get("overhead") <= 0.15),
+        "",
+        f"## Collection (`python -m benchmarks.collection_speed`, {results['seconds']['collection']:.1f} s)",
+        "",
+        "| collection | env steps/s |",
+        "|---|---:|",
+        f"| (1) raw game, random actions | {_num(c('game'))} |",
+        f"| (2) TorchRL `PettingZooWrapper` + `Collector`, random policy | {_num(c('wrapper'))} |",
+        f"| (3) lean adapter + `Collector`, exploration policies | {_num(c('adapter'))} |",
+        "",
+        _ratio_line("(3) / (1)", c("adapter_over_game"), ".2f", ">= 0.50",
+                    c("adapter_over_game") is not None and c("adapter_over_game") >= 0.50),
+        f"- (2) / (1) = {_num(c('wrapper_over_game'), '.2f')}; (3) / (2) = "
+        + (f"{c('adapter') / c('wrapper'):.1f}x" if c("adapter") and c("wrapper") else "n/a"),
+        "",
+        f"## TD3 update (`python -m benchmarks.update_speed`, {results['seconds']['update']:.1f} s)",
+        "",
+        "| network | batch | group | TorchRL `TD3Agent.update` (ms) | plain PyTorch (ms) | TorchRL / plain |",
+        "|---|---:|---|---:|---:|---:|",
+    ]
+    for u in updates:
+        lines.append(f"| {u.get('network')} | {u.get('batch_size')} | {u.get('group')} "
+                     f"| {_num(1000 * u['torchrl_update_s'], '.1f')} | {_num(1000 * u['plain_update_s'], '.1f')} "
+                     f"| {_num(u.get('torchrl_over_plain'), '.3f')} |")
+    lines += ["", "Medians over repeats of the mean time of consecutive updates (critic every update, "
+                  "actor and target update every 2nd); 1.0 means TorchRL adds nothing."]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.speed_suite", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help=f"Markdown file (default: {DEFAULT_OUT})")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes, to check that the suite runs")
+    args = parser.parse_args(argv)
+    profile = "quick" if args.quick else "full"
+    results = run_suite(PROFILES[profile])
+    text = render_markdown(results, machine_info(), profile=profile,
+                           command=shlex.join(["python", "-m", "benchmarks.speed_suite", *argv]),
+                           date=datetime.datetime.now().isoformat(timespec="minutes"))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(out, text.encode("utf-8"))
+    print(text)
+    print(f"written to {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,405 @@
+"""Run presets x seeds at one env-step budget, several runs at a time, resuming a stopped sweep.
+
+    python -m benchmarks.sweep --out runs/sweep                       # 7 conditions x seeds 0-4, CPU scale
+    python -m benchmarks.sweep --out runs/sweep --presets 1-teacher no-curriculum --seeds 0-6 \\
+        --env-steps 200000 --jobs 2
+    python -m benchmarks.sweep --out runs/sweep --scale paper --env-steps 25000000   # on a GPU box
+
+Every run is ``python -m amtc.train --config PRESET --out OUT/PRESET/seedK`` with the same
+overrides for every condition: the scale's (``--scale cpu`` makes the paper presets affordable
+on a CPU: the light network, batch 128, 60/90-step trials; ``--scale paper`` changes nothing),
+then ``--override`` ones, then the sweep's own: ``seed=K``, ``env_steps=BUDGET``,
+``episodes=BUDGET`` (an episode takes at least one env step, so the env-step budget is always
+the one that stops the run, and every condition gets the same steps, teachers' included),
+``threads=1`` and ``log.progress_bar=false``. Each run's output goes to ``OUT/PRESET/seedK.log``.
+
+A run folder is finished when its ``metrics.csv`` ends at or past the budget; finished runs are
+skipped, so re-running the same command resumes a stopped sweep. An unfinished run is resumed
+with ``python -m amtc.train --resume DIR`` when the trainer has that option and the run has a
+checkpoint, else deleted and started again. A folder whose saved config differs from the one
+the sweep would run is an error, never overwritten. ``OUT/sweep.json`` records the commands,
+the overrides and the budget, for the plots' summary (``python -m benchmarks.plot OUT``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import torch
+
+from amtc.config import config_to_dict, load_config, read_config
+from amtc.run_dir import CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE, atomic_write_bytes
+from benchmarks.stats import read_metrics
+
+REPO = Path(__file__).resolve().parent.parent
+
+DEFAULT_PRESETS = ("1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc",
+                   "random-teacher", "trace-bc")
+DEFAULT_SEEDS = "0-4"
+SWEEP_FILE = "sweep.json"
+RESERVED_KEYS = ("seed", "env_steps", "episodes", "threads", "log.progress_bar")
+"""Keys the sweep sets for every run itself; an ``--override`` of one is an error."""
+
+
+@dataclass(frozen=True)
+class Scale:
+    """Overrides applied to every condition, and the default budget in env steps."""
+
+    overrides: tuple[str, ...]
+    env_steps: int
+    about: str
+
+
+SCALES = {
+    "cpu": Scale(
+        overrides=(
+            "network.preset=light", "td3.batch_size=128", "td3.buffer_size=20000",
+            "td3.gradient_steps=8", "game.teacher_steps=60", "game.student_steps=90",
+            "eval.max_steps=90", "eval.every_episodes=10", "eval.train_goals=20",
+            "eval.racetrack_goals=10",
+        ),
+        env_steps=100_000,
+        about="the paper presets made affordable on a CPU: light network, batch 128, 8 gradient "
+              "steps an update (as the default preset), 60/90-step trials, 20 + 10 evaluation goals",
+    ),
+    "paper": Scale(overrides=(), env_steps=25_000_000,
+                   about="the presets unchanged (paper network and trials; for a GPU); 25M env "
+                         "steps is the most the paper's 10k episodes can take"),
+}
+
+
+class SweepError(RuntimeError):
+    """The sweep cannot go on safely (a folder holds another run, a bad option)."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of the sweep."""
+
+    preset: str
+    seed: int
+    path: Path
+    overrides: tuple[str, ...]
+    env_steps: int
+
+    @property
+    def log(self) -> Path:
+        return self.path.parent / f"{self.path.name}.log"
+
+    def command(self, resume: bool = False) -> list[str]:
+        if resume:
+            return [sys.executable, "-m", "amtc.train", "--resume", str(self.path)]
+        return [sys.executable, "-m", "amtc.train", "--config", self.preset, "--out", str(self.path),
+                *self.overrides]
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0-4`` -> 0..4, ``0,2,7`` -> those, ``3`` -> [3]; ranges and lists can be mixed."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        low, dash, high = part.partition("-")
+        try:
+            values = range(int(low), int(high) + 1) if dash else [int(low)]
+        except ValueError:
+            raise SweepError(f"--seeds must look like 0-4 or 0,2,7, got {text!r}") from None
+        if not values or min(values) < 0:
+            raise SweepError(f"--seeds must name seeds >= 0 in increasing ranges, got {text!r}")
+        seeds.extend(v for v in values if v not in seeds)
+    return seeds
+
+
+def run_overrides(common: Sequence[str], seed: int, env_steps: int) -> tuple[str, ...]:
+    """The overrides of one run: the common ones, then the sweep's own (which win)."""
+    for override in common:
+        key = override.partition("=")[0].strip()
+        if key in RESERVED_KEYS:
+            raise SweepError(f"--override {override!r}: the sweep sets {key} itself "
+                             f"(use --seeds / --env-steps)")
+    return (*common, f"seed={seed}", f"env_steps={env_steps}", f"episodes={env_steps}",
+            "threads=1", "log.progress_bar=false")
+
+
+def plan(out: str | Path, presets: Sequence[str], seeds: Sequence[int], common: Sequence[str],
+         env_steps: int) -> list[Job]:
+    """The sweep's runs, seed by seed (every condition's first seeds run first, so a sweep cut
+    short still compares all conditions). Each config is built once here, so a bad preset or
+    override fails before anything runs."""
+    if env_steps < 1:
+        raise SweepError(f"--env-steps must be positive, got {env_steps}")
+    jobs = []
+    for seed in seeds:
+        for preset in presets:
+            overrides = run_overrides(common, seed, env_steps)
+            load_config(preset, overrides)
+            jobs.append(Job(preset, seed, Path(out) / preset / f"seed{seed}", overrides, env_steps))
+    return jobs
+
+
+def run_state(job: Job) -> str:
+    """``new`` (no run yet), ``finished`` (its metrics reach the budget) or ``unfinished``.
+
+    Raises ``SweepError`` when the folder holds something else than this job's run."""
+    path = job.path
+    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
+        return "new"
+    if not (path / CONFIG_FILE).is_file():
+        raise SweepError(f"{path} is not empty and holds no {CONFIG_FILE}: not a run of this "
+                         f"sweep; move it away")
+    expected = config_to_dict(load_config(job.preset, job.overrides))
+    if config_to_dict(read_config(path / CONFIG_FILE)) != expected:
+        raise SweepError(f"{path} holds a run with another config than this sweep's (other "
+                         f"overrides or budget?); use another --out or move it away")
+    metrics = path / METRICS_FILE
+    if not metrics.is_file():
+        return "unfinished"
+    columns = read_metrics(metrics)
+    steps, episodes = columns.get("env_steps"), columns.get("episode")
+    if steps is None or steps.size == 0:
+        return "unfinished"
+    if steps[-1] >= job.env_steps or episodes[-1] >= expected["episodes"]:
+        return "finished"
+    return "unfinished"
+
+
+def can_resume(job: Job, resume_supported: bool) -> bool:
+    return resume_supported and any((job.path / CHECKPOINT_DIR).glob("episode_*.pt"))
+
+
+def train_supports_resume() -> bool:
+    """Whether ``python -m amtc.train`` has a ``--resume`` option (read from its --help)."""
+    result = subprocess.run([sys.executable, "-m", "amtc.train", "--help"], cwd=REPO, env=_child_env(),
+                            capture_output=True, text=True, timeout=120)
+    return result.returncode == 0 and "--resume" in result.stdout
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH", "")) if p)
+    return env
+
+
+Runner = Callable[[Job, list[str]], int]
+"""Runs one job's command to its end; returns its exit status."""
+
+
+class SubprocessRunner:
+    """Runs each command as a child process, its output appended to the job's log.
+
+    Children get their own session, so a Ctrl-C reaches only the sweep, which then ``stop``s
+    them: one SIGINT each (a trainer may checkpoint on it), then a kill after ``grace`` seconds."""
+
+    def __init__(self, grace: float = 60.0):
+        self.grace = grace
+        self._live: set[subprocess.Popen] = set()
+        self._lock = threading.Lock()
+        self._stopping = False
+
+    def __call__(self, job: Job, command: list[str]) -> int:
+        job.log.parent.mkdir(parents=True, exist_ok=True)
+        with open(job.log, "ab") as log:
+            stamp = datetime.datetime.now().isoformat(timespec="seconds")
+            log.write(f"# {stamp} {shlex.join(command)}\n".encode())
+            log.flush()
+            with self._lock:
+                if self._stopping:
+                    return -signal.SIGINT
+                process = subprocess.Popen(command, cwd=REPO, env=_child_env(), stdout=log,
+                                           stderr=subprocess.STDOUT, start_new_session=True)
+                self._live.add(process)
+            try:
+                return process.wait()
+            finally:
+                with self._lock:
+                    self._live.discard(process)
+
+    def stop(self) -> None:
+        with self._lock:
+            self._stopping = True
+            processes = list(self._live)
+        for process in processes:
+            process.send_signal(signal.SIGINT)
+        for process in processes:
+            try:
+                process.wait(timeout=self.grace)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+@dataclass
+class SweepResult:
+    skipped: list[Job]
+    succeeded: list[Job]
+    failed: list[tuple[Job, int]]
+
+
+def run_sweep(jobs: Sequence[Job], runner: Runner, *, workers: int, resume_supported: bool = False,
+              on_start: Callable[[Job, str], None] | None = None,
+              on_done: Callable[[Job, int], None] | None = None) -> SweepResult:
+    """Run the jobs not yet finished, ``workers`` at a time.
+
+    Unfinished runs are resumed (see ``can_resume``) or deleted and started over. On
+    KeyboardInterrupt the runner's ``stop()`` (when it has one) ends the running jobs, queued
+    ones are dropped, and the interrupt is raised again."""
+    if workers < 1:
+        raise SweepError(f"--jobs must be >= 1, got {workers}")
+    states = {job: run_state(job) for job in jobs}
+    result = SweepResult(skipped=[j for j in jobs if states[j] == "finished"], succeeded=[], failed=[])
+    todo = []
+    for job in jobs:
+        if states[job] == "finished":
+            continue
+        resume = states[job] == "unfinished" and can_resume(job, resume_supported)
+        if states[job] == "unfinished" and not resume:
+            shutil.rmtree(job.path)
+        todo.append((job, job.command(resume), "resume" if resume else states[job]))
+    executor = ThreadPoolExecutor(max_workers=workers)
+    try:
+        futures = {}
+        for job, command, how in todo:
+            futures[executor.submit(runner, job, command)] = job
+            if on_start is not None:
+                on_start(job, how)
+        for future in as_completed(futures):
+            job = futures[future]
+            code = future.result()
+            if code == 0:
+                result.succeeded.append(job)
+            else:
+                result.failed.append((job, code))
+            if on_done is not None:
+                on_done(job, code)
+    except KeyboardInterrupt:
+        stop = getattr(runner, "stop", None)
+        if stop is not None:
+            stop()
+        executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    executor.shutdown(wait=True)
+    return result
+
+
+def record_invocation(out: str | Path, record: dict) -> dict:
+    """Write ``OUT/sweep.json``: the budget and overrides (which must match an earlier
+    invocation's) and every command that ran the sweep, presets and seeds merged."""
+    path = Path(out) / SWEEP_FILE
+    if path.is_file():
+        old = json.loads(path.read_text(encoding="utf-8"))
+        for key in ("env_steps", "overrides"):
+            if old.get(key) != record[key]:
+                raise SweepError(f"{path} was run with {key}={old.get(key)!r}, this command has "
+                                 f"{record[key]!r}; use another --out")
+        record = {**record,
+                  "commands": old.get("commands", []) + record["commands"],
+                  "presets": list(dict.fromkeys(old.get("presets", []) + record["presets"])),
+                  "seeds": sorted(set(old.get("seeds", [])) | set(record["seeds"]))}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, (json.dumps(record, indent=2) + "\n").encode("utf-8"))
+    return record
+
+
+def machine() -> dict:
+    return {"cores": os.cpu_count(), "platform": platform.platform(), "python": platform.python_version(),
+            "torch": torch.__version__, "torch_threads_per_run": 1}
+
+
+def _git_commit() -> str | None:
+    try:
+        result = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10)
+    except OSError:
+        return None
+    return result.stdout.strip() or None
+
+
+def _interrupt(signum, frame):
+    """SIGTERM stops the sweep as Ctrl-C does, so the runs (in their own sessions) are not orphaned."""
+    raise KeyboardInterrupt
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.sweep", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", required=True, help="sweep folder (run folders go in OUT/PRESET/seedK)")
+    parser.add_argument("--presets", nargs="+", default=list(DEFAULT_PRESETS), metavar="PRESET",
+                        help=f"conditions (default: {' '.join(DEFAULT_PRESETS)})")
+    parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"seeds, e.g. 0-4 or 0,2,7 (default: {DEFAULT_SEEDS})")
+    parser.add_argument("--scale", choices=sorted(SCALES), default="cpu",
+                        help="; ".join(f"{name}: {s.about}" for name, s in SCALES.items()))
+    parser.add_argument("--env-steps", type=int, default=None,
+                        help="budget per run in env steps, teachers' and student's together "
+                             f"(default: the scale's, {', '.join(f'{n} {s.env_steps:,}' for n, s in SCALES.items())})")
+    parser.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                        help="another override for every condition (repeatable), after the scale's")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
+    parser.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_args(argv)
+    scale = SCALES[args.scale]
+    env_steps = args.env_steps if args.env_steps is not None else scale.env_steps
+    common = [*scale.overrides, *args.override]
+    try:
+        jobs = plan(args.out, args.presets, parse_seeds(args.seeds), common, env_steps)
+        states = {job: run_state(job) for job in jobs}
+    except (SweepError, ValueError, FileNotFoundError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.dry_run:
+        for job in jobs:
+            print(f"{states[job]:>10}  {shlex.join(job.command())}")
+        return 0
+    record = {
+        "commands": [shlex.join(["python", "-m", "benchmarks.sweep", *argv])],
+        "scale": args.scale, "scale_overrides": list(scale.overrides), "extra_overrides": list(args.override),
+        "overrides": common, "env_steps": env_steps, "presets": list(args.presets),
+        "seeds": sorted({job.seed for job in jobs}), "jobs": args.jobs,
+        "started": datetime.datetime.now().isoformat(timespec="seconds"),
+        "git_commit": _git_commit(), "machine": machine(),
+    }
+    try:
+        record_invocation(args.out, record)
+    except SweepError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    resume_supported = "unfinished" in states.values() and train_supports_resume()
+    print(f"sweep: {len(jobs)} runs ({sum(s == 'finished' for s in states.values())} finished), "
+          f"budget {env_steps:,} env steps, {args.jobs} at a time, overrides: {' '.join(common) or 'none'}")
+    runner = SubprocessRunner()
+    signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        result = run_sweep(
+            jobs, runner, workers=args.jobs, resume_supported=resume_supported,
+            on_start=lambda job, how: print(f"queued  {job.preset} seed {job.seed} ({how}), log {job.log}"),
+            on_done=lambda job, code: print(f"{'done' if code == 0 else f'FAILED ({code})'}  "
+                                            f"{job.preset} seed {job.seed}"),
+        )
+    except KeyboardInterrupt:
+        print("interrupted: running jobs stopped; run the same command again to resume", file=sys.stderr)
+        return 130
+    print(f"sweep: {len(result.succeeded)} ran, {len(result.skipped)} already finished, "
+          f"{len(result.failed)} failed")
+    for job, code in result.failed:
+        print(f"  failed: {job.preset} seed {job.seed} (exit {code}), see {job.log}", file=sys.stderr)
+    return 1 if result.failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""The sweep: its plan, finished-run detection, skipping and restarting, with a fake runner
+(no training runs here)."""
+
+import csv
+import json
+import threading
+
+import pytest
+
+from amtc.config import load_config, save_config
+from amtc.run_dir import metric_columns
+from benchmarks.sweep import (
+    Job,
+    SweepError,
+    can_resume,
+    main,
+    parse_seeds,
+    plan,
+    record_invocation,
+    run_state,
+    run_sweep,
+)
+
+COMMON = ("game.teacher_steps=20", "game.student_steps=20", "network.preset=light")
+BUDGET = 1000
+
+
+def write_run(job: Job, steps: list[int], config_overrides=None) -> None:
+    """A run folder as ``amtc.train`` leaves it: its config and one metrics row per env-step count."""
+    job.path.mkdir(parents=True, exist_ok=True)
+    config = load_config(job.preset, job.overrides if config_overrides is None else config_overrides)
+    save_config(config, job.path / "config.yaml")
+    columns = metric_columns(config.game.n_teachers)
+    with open(job.path / "metrics.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=columns)
+        writer.writeheader()
+        for index, step in enumerate(steps):
+            writer.writerow({**{c: "" for c in columns}, "episode": 10 * (index + 1), "env_steps": step,
+                             "success_rate": 0.5})
+
+
+class FakeRunner:
+    """Records the commands and writes a finished run, as a successful training would."""
+
+    def __init__(self, fail=()):
+        self.calls = []
+        self.fail = set(fail)
+        self.lock = threading.Lock()
+
+    def __call__(self, job, command):
+        with self.lock:
+            self.calls.append((job.preset, job.seed, command))
+        if (job.preset, job.seed) in self.fail:
+            return 3
+        assert not (job.path / "config.yaml").exists() or "--resume" in command
+        write_run(job, [BUDGET // 2, BUDGET + 7])
+        return 0
+
+
+@pytest.fixture
+def jobs(tmp_path):
+    return plan(tmp_path / "sweep", ["1-teacher", "no-curriculum"], [0, 1], COMMON, BUDGET)
+
+
+def test_plan_is_seed_major_and_every_run_gets_the_same_overrides(jobs, tmp_path):
+    assert [(j.preset, j.seed) for j in jobs] == [
+        ("1-teacher", 0), ("no-curriculum", 0), ("1-teacher", 1), ("no-curriculum", 1)]
+    job = jobs[2]
+    assert job.path == tmp_path / "sweep" / "1-teacher" / "seed1"
+    assert job.log == tmp_path / "sweep" / "1-teacher" / "seed1.log"
+    command = job.command()
+    assert command[1:7] == ["-m", "amtc.train", "--config", "1-teacher", "--out", str(job.path)]
+    assert command[7:] == [*COMMON, "seed=1", f"env_steps={BUDGET}", f"episodes={BUDGET}",
+                           "threads=1", "log.progress_bar=false"]
+    config = load_config("1-teacher", job.overrides)
+    assert (config.seed, config.env_steps, config.threads, config.game.teacher_steps) == (1, BUDGET, 1, 20)
+    assert job.command(resume=True)[-2:] == ["--resume", str(job.path)]
+
+
+def test_plan_refuses_keys_the_sweep_sets_and_bad_overrides(tmp_path):
+    with pytest.raises(SweepError, match="env_steps"):
+        plan(tmp_path, ["1-teacher"], [0], ["env_steps=5"], BUDGET)
+    with pytest.raises(ValueError, match="td3.nope"):
+        plan(tmp_path, ["1-teacher"], [0], ["td3.nope=1"], BUDGET)
+
+
+def test_parse_seeds():
+    assert parse_seeds("0-4") == [0, 1, 2, 3, 4]
+    assert parse_seeds("0,2,7") == [0, 2, 7]
+    assert parse_seeds("3") == [3]
+    assert parse_seeds("0-2,2,9") == [0, 1, 2, 9]
+    for bad in ("a", "4-1", "", "-1"):
+        with pytest.raises(SweepError):
+            parse_seeds(bad)
+
+
+def test_run_state_reads_the_last_metrics_row(jobs):
+    new, short, done, empty = jobs
+    write_run(short, [400, 900])
+    write_run(done, [400, BUDGET])
+    empty.path.mkdir(parents=True)
+    assert run_state(new) == "new"
+    assert run_state(short) == "unfinished"
+    assert run_state(done) == "finished"
+    assert run_state(empty) == "new"
+    write_run(empty, [])
+    assert run_state(empty) == "unfinished"
+
+
+def test_a_folder_with_another_config_or_no_config_is_an_error(jobs):
+    other = jobs[0]
+    write_run(other, [BUDGET], config_overrides=[*other.overrides, "td3.lr=0.01"])
+    with pytest.raises(SweepError, match="another config"):
+        run_state(other)
+    stray = jobs[1]
+    stray.path.mkdir(parents=True)
+    (stray.path / "notes.txt").write_text("mine")
+    with pytest.raises(SweepError, match="not a run"):
+        run_state(stray)
+
+
+def test_sweep_skips_finished_runs_and_restarts_unfinished_ones_from_scratch(jobs):
+    new, short, done, _ = jobs
+    write_run(short, [400])
+    (short.path / "checkpoints").mkdir()
+    (short.path / "checkpoints" / "episode_00000010.pt").write_bytes(b"x")
+    write_run(done, [BUDGET + 1])
+    before = (done.path / "metrics.csv").read_bytes()
+    runner = FakeRunner()
+    result = run_sweep(jobs, runner, workers=2)
+    assert sorted((p, s) for p, s, _ in runner.calls) == [
+        ("1-teacher", 0), ("no-curriculum", 0), ("no-curriculum", 1)]
+    assert all("--resume" not in command for _, _, command in runner.calls)
+    assert [(j.preset, j.seed) for j in result.skipped] == [("1-teacher", 1)]
+    assert len(result.succeeded) == 3 and not result.failed
+    assert (done.path / "metrics.csv").read_bytes() == before
+    assert not (short.path / "checkpoints").exists()
+    assert all(run_state(job) == "finished" for job in jobs)
+    again = FakeRunner()
+    assert len(run_sweep(jobs, again, workers=2).skipped) == 4 and again.calls == []
+
+
+def test_unfinished_run_with_a_checkpoint_is_resumed_when_the_trainer_can(jobs):
+    short = jobs[1]
+    write_run(short, [400])
+    assert not can_resume(short, resume_supported=True)
+    (short.path / "checkpoints").mkdir()
+    (short.path / "checkpoints" / "episode_00000010.pt").write_bytes(b"x")
+    assert can_resume(short, resume_supported=True) and not can_resume(short, resume_supported=False)
+    runner = FakeRunner()
+    run_sweep([short], runner, workers=1, resume_supported=True)
+    (_, _, command), = runner.calls
+    assert command[-2:] == ["--resume", str(short.path)]
+    assert (short.path / "checkpoints" / "episode_00000010.pt").exists()
+
+
+def test_failed_runs_are_reported_and_the_others_still_run(jobs):
+    runner = FakeRunner(fail={("no-curriculum", 0)})
+    result = run_sweep(jobs, runner, workers=2)
+    assert [(j.preset, j.seed, code) for j, code in result.failed] == [("no-curriculum", 0, 3)]
+    assert len(result.succeeded) == 3
+    assert run_state(jobs[1]) == "new"
+
+
+def test_record_keeps_every_command_and_refuses_another_budget(tmp_path):
+    base = {"commands": ["python -m benchmarks.sweep a"], "env_steps": BUDGET, "overrides": list(COMMON),
+            "presets": ["1-teacher"], "seeds": [0, 1]}
+    record_invocation(tmp_path, base)
+    merged = record_invocation(tmp_path, {**base, "commands": ["python -m benchmarks.sweep b"],
+                                          "presets": ["no-bc"], "seeds": [2]})
+    assert merged["commands"] == ["python -m benchmarks.sweep a", "python -m benchmarks.sweep b"]
+    assert merged["presets"] == ["1-teacher", "no-bc"] and merged["seeds"] == [0, 1, 2]
+    assert json.loads((tmp_path / "sweep.json").read_text()) == merged
+    with pytest.raises(SweepError, match="env_steps"):
+        record_invocation(tmp_path, {**base, "env_steps": BUDGET * 2})
+
+
+def test_dry_run_lists_the_runs_and_their_state(tmp_path, capsys):
+    out = tmp_path / "sweep"
+    argv = ["--out", str(out), "--presets", "1-teacher", "--seeds", "0-1", "--scale", "paper",
+            "--env-steps", str(BUDGET), "--dry-run"]
+    write_run(plan(out, ["1-teacher"], [1], [], BUDGET)[0], [BUDGET])
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2
+    assert lines[0].split()[0] == "new" and "seed=0" in lines[0]
+    assert lines[1].split()[0] == "finished" and "seed=1" in lines[1]
+    assert not (out / "sweep.json").exists()
