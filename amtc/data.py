@@ -118,10 +118,14 @@ def split_trial(rows: TensorDict) -> Trial:
 
 
 class TrialAssembler:
-    """Cuts the collector's [games, time] batches into complete trials, game by game."""
+    """Cuts the collector's [games, time] batches into complete trials, game by game.
+
+    Rows of a trial still in progress are kept as copied chunks and joined once, when the trial
+    ends (joining them at every batch would copy a long trial's maps over and over).
+    """
 
     def __init__(self, num_games: int):
-        self._pending: list[TensorDict | None] = [None] * num_games
+        self._pending: list[list[TensorDict]] = [[] for _ in range(num_games)]
 
     def add(self, batch: TensorDict) -> list[Trial]:
         """Trials completed in ``batch`` [games, time]; rows of unfinished trials are kept."""
@@ -130,24 +134,25 @@ class TrialAssembler:
         trials = []
         for game in range(batch.shape[0]):
             rows = batch[game]
-            if self._pending[game] is not None:
-                rows = torch.cat([self._pending[game], rows])
             ends = rows["next", "trial_done"].reshape(-1).nonzero().reshape(-1).tolist()
             start = 0
             for end in ends:
-                trials.append(split_trial(rows[start : end + 1]))
+                chunks = [*self._pending[game], rows[start : end + 1]]
+                self._pending[game] = []
+                trials.append(split_trial(torch.cat(chunks) if len(chunks) > 1 else chunks[0]))
                 start = end + 1
-            self._pending[game] = rows[start:].clone() if start < rows.shape[0] else None
+            if start < rows.shape[0]:
+                self._pending[game].append(rows[start:].clone())
         return trials
 
     def state_dict(self) -> dict:
         """Rows of unfinished trials, game by game (for an exact resume)."""
-        return {"pending": [None if rows is None else rows.clone() for rows in self._pending]}
+        return {"pending": [[chunk.clone() for chunk in chunks] for chunks in self._pending]}
 
     def load_state_dict(self, state: dict) -> None:
         if len(state["pending"]) != len(self._pending):
             raise ValueError(f"saved assembler has {len(state['pending'])} games, this one {len(self._pending)}")
-        self._pending = [None if rows is None else rows.clone() for rows in state["pending"]]
+        self._pending = [[chunk.clone() for chunk in chunks] for chunks in state["pending"]]
 
 
 def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:

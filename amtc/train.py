@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tensorboard.compat.proto.event_pb2 import Event, SessionLog
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
@@ -301,6 +302,17 @@ def load_checkpoint(run: RunDir) -> dict:
     return checkpoint
 
 
+def purge_tensorboard_after(tb: TensorboardLogger, episode: int) -> None:
+    """Hide the scalars a killed run logged after its checkpoint; the resumed run logs them again.
+
+    TensorBoard drops earlier events at or past the step of a session-start event (what
+    ``SummaryWriter(purge_step=...)`` writes).
+    """
+    tb.experiment.file_writer.add_event(
+        Event(step=episode + 1, session_log=SessionLog(status=SessionLog.START))
+    )
+
+
 class _StopRequest:
     """Turns SIGINT into a flag read between batches, so the run stops at a clean point."""
 
@@ -356,6 +368,8 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
     if checkpoint is not None:
         torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
     tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
+    if tb is not None and checkpoint is not None:
+        purge_tensorboard_after(tb, state.episodes)
     bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
                disable=not config.log.progress_bar)
     started = time.perf_counter() - state.wall_time

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from amtc.config import load_config
 from amtc.run_dir import metric_columns
@@ -64,6 +65,10 @@ def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterru
     assert len(rows(out)) < len(uninterrupted)
     resume(out)
     assert rows(out) == uninterrupted
+    events = EventAccumulator(str(out / "tensorboard"))
+    events.Reload()
+    steps = [event.step for event in events.Scalars("success_rate")]
+    assert steps == [int(row["episode"]) for row in uninterrupted]
 
 
 def test_sigint_saves_a_checkpoint_and_exits_cleanly_then_resumes_exactly(uninterrupted, tmp_path):
