@@ -97,9 +97,9 @@ def make_env(config: Config) -> TeacherStudentBatchEnv:
 def make_network(config: Config) -> NetworkConfig:
     preset = PRESETS[config.network.preset]
     changes = {}
-    for field, name in (("conv_channels", "conv_channels"), ("kernels", "kernel_sizes"),
-                        ("strides", "strides"), ("head", "head_hidden")):
-        value = getattr(config.network, field)
+    for key, name in (("conv_channels", "conv_channels"), ("kernels", "kernel_sizes"),
+                      ("strides", "strides"), ("head", "head_hidden")):
+        value = getattr(config.network, key)
         if value is not None:
             changes[name] = tuple(value)
     return NetworkConfig(**{**preset.__dict__, **changes})
@@ -143,10 +143,13 @@ def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) ->
 
 
 def make_buffers(config: Config) -> dict:
-    size, batch = config.td3.buffer_size, config.td3.batch_size
-    buffers = {group: make_buffer(size, batch) for group in [
-        *(teacher_group(k) for k in range(config.game.n_teachers)), STUDENT_GROUP, "trace"]}
-    return buffers
+    """A replay buffer per learning group, and the teachers' traces unless there are none."""
+    groups = [STUDENT_GROUP]
+    if config.game.curriculum == "teachers":
+        groups += [teacher_group(k) for k in range(config.game.n_teachers)]
+    if config.game.curriculum != "none":
+        groups.append("trace")
+    return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
 
 
 def make_eval_sets(config: Config) -> dict:
@@ -163,7 +166,9 @@ def make_eval_sets(config: Config) -> dict:
 
 def store(trial: Trial, buffers: dict) -> None:
     if trial.teacher is not None:
-        buffers[teacher_group(trial.record.teacher_index)].extend(trial.teacher)
+        group = teacher_group(trial.record.teacher_index)
+        if group in buffers:
+            buffers[group].extend(trial.teacher)
         buffers["trace"].extend(trial.trace)
     buffers[STUDENT_GROUP].extend(trial.student)
 
@@ -388,7 +393,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
                 for trial in trials:
                     group = teacher_group(trial.record.teacher_index)
                     learners = [(group, "teacher", None)] if group in agents else []
-                    learners.append((STUDENT_GROUP, "student", buffers["trace"]))
+                    learners.append((STUDENT_GROUP, "student", buffers.get("trace")))
                     for name, prefix, trace in learners:
                         step_losses = update(agents[name], buffers[name], config.td3.gradient_steps, trace)
                         for key, value in step_losses.items():

@@ -1,4 +1,4 @@
-# Default run of `python -m amtc.train`: a short CPU run (minutes on a laptop) that shows the student learning; light network, empty arena, short trials.
+# Default run of `python -m amtc.train`: the whole method at a small scale (about 10 minutes on 2 CPU cores): light network, empty arena, 60/90-step trials. Measured at this length, held-out success stays near its random level (5-15%); see README, Status.
 episodes: 100
 game:
   layout: empty

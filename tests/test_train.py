@@ -94,3 +94,12 @@ def test_every_paper_preset_builds_its_agents(preset):
     assert sorted(agents) == sorted([f"teacher_{k}" for k in range(learning_teachers)] + ["student"])
     bc = agents["student"].bc_loss
     assert (bc is not None) == (config.bc.weight > 0)
+
+
+def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_path):
+    out, finished = train(load_config("smoke", ["game.curriculum=random", "bc.target=trace", "episodes=6"]),
+                          tmp_path / "random")
+    metrics = read_rows(out)
+    assert finished
+    assert all(row["loss_teacher_critic"] == "" and row["loss_teacher_actor"] == "" for row in metrics)
+    assert any(row["loss_bc"] != "" for row in metrics)
