@@ -158,3 +158,38 @@ class TrialAssembler:
 def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
     """A uniform replay buffer of ``size`` transitions, sampled ``batch_size`` at a time."""
     return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size)
+
+
+def _map_tensors(tree: dict, function) -> None:
+    """Replace every tensor of a (nested) state dict in place; the dicts keep their metadata."""
+    for key, value in tree.items():
+        if isinstance(value, torch.Tensor):
+            tree[key] = function(value)
+        elif isinstance(value, dict):
+            _map_tensors(value, function)
+
+
+def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
+    """The buffer's ``state_dict`` with only its filled rows: a checkpoint of a buffer that is
+    not yet full is that much smaller (the storage is allocated at its full size)."""
+    state = buffer.state_dict()
+    storage = state["_storage"]
+    if storage.get("initialized"):
+        filled = storage["_len"]
+        _map_tensors(storage["_storage"], lambda t: t[:filled].clone())
+    return state
+
+
+def load_buffer_state_dict(buffer: TensorDictReplayBuffer, state: dict) -> None:
+    """Restore :func:`buffer_state_dict`, padding the rows back to the storage's full size."""
+    storage = state["_storage"]
+    if storage.get("initialized"):
+        size = buffer.storage.max_size
+
+        def pad(tensor: torch.Tensor) -> torch.Tensor:
+            full = torch.zeros((size, *tensor.shape[1:]), dtype=tensor.dtype)
+            full[: tensor.shape[0]] = tensor
+            return full
+
+        _map_tensors(storage["_storage"], pad)
+    buffer.load_state_dict(state)

@@ -39,7 +39,7 @@ from amtc.agents import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.car import ACTION_HIGH, ACTION_LOW
 from amtc.collection import STUDENT_GROUP, CurriculumPolicy, UniformPolicy, make_collector, teacher_group
 from amtc.config import Config, config_to_dict, load_config, preset_names, resolve_device
-from amtc.data import Trial, TrialAssembler, make_buffer
+from amtc.data import Trial, TrialAssembler, buffer_state_dict, load_buffer_state_dict, make_buffer
 from amtc.evaluation import EvalResult, evaluate_student, make_eval_cases
 from amtc.layouts import RandomLayout
 from amtc.models import PRESETS, NetworkConfig
@@ -281,7 +281,7 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
         "config": config_to_dict(run.config),
         "state": state.state_dict(),
         "agents": {group: agent.state_dict() for group, agent in agents.items()},
-        "buffers": {group: buffer.state_dict() for group, buffer in buffers.items()},
+        "buffers": {group: buffer_state_dict(buffer) for group, buffer in buffers.items()},
         "env": env.state_dict(),
         "assembler": assembler.state_dict(),
         "torch_rng": torch.get_rng_state(),
@@ -361,7 +361,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
         for group, agent in agents.items():
             agent.load_state_dict(checkpoint["agents"][group])
         for group, buffer in buffers.items():
-            buffer.load_state_dict(checkpoint["buffers"][group])
+            load_buffer_state_dict(buffer, checkpoint["buffers"][group])
         env.load_state_dict(checkpoint["env"])
         assembler.load_state_dict(checkpoint["assembler"])
         state = TrainState.from_state_dict(checkpoint["state"])

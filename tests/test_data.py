@@ -1,8 +1,10 @@
+import pytest
 import torch
+from tensordict import TensorDict
 
 from amtc.car import ACTION_HIGH, ACTION_LOW
 from amtc.collection import CurriculumPolicy, UniformPolicy, make_collector
-from amtc.data import TrialAssembler
+from amtc.data import TrialAssembler, buffer_state_dict, load_buffer_state_dict, make_buffer
 from amtc.torchrl_env import TeacherStudentBatchEnv
 
 
@@ -83,3 +85,22 @@ def test_no_curriculum_games_give_student_trials_only():
         assert torch.all(trial.student["next", "state"][:, 7:9] == goals[0])
         steps = trial.student.shape[0]
         assert steps == 9 or trial.record.success
+
+
+@pytest.mark.parametrize("filled", [6, 13])
+def test_buffer_checkpoint_keeps_only_filled_rows_and_restores_exactly(filled):
+    def rows(values):
+        return TensorDict({"x": values.unsqueeze(-1), "next": {"y": values.unsqueeze(-1).expand(-1, 2)}},
+                          batch_size=[len(values)])
+
+    original = make_buffer(10, 4)
+    original.extend(rows(torch.arange(float(filled))))
+    state = buffer_state_dict(original)
+    assert state["_storage"]["_storage"]["x"].shape[0] == min(filled, 10)
+    restored = make_buffer(10, 4)
+    load_buffer_state_dict(restored, state)
+    for buffer in (original, restored):
+        buffer.extend(rows(torch.full((3,), 99.0)))
+    assert len(original) == len(restored)
+    assert torch.equal(original[: len(original)]["x"], restored[: len(restored)]["x"])
+    assert torch.equal(original[: len(original)]["next", "y"], restored[: len(restored)]["next", "y"])
