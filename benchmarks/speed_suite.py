@@ -40,7 +40,7 @@ PROFILES = {
     "quick": {
         "world": dict(repeats=1, steps=200),
         "game": dict(repeats=1, steps=300),
-        "collection": dict(repeats=1, turns=300, batches=1, num_envs=2),
+        "collection": dict(repeats=1, turns=300, batches=1, num_envs=(2,)),
         "update": [dict(network="light", batch_size=16, repeats=1, updates=2)],
     },
 }
@@ -92,6 +92,37 @@ def _ratio_line(label: str, value, spec: str, goal: str, ok) -> str:
     return f"- {label} = {_num(value, spec)} (goal {goal}: {_goal(value, ok)})"
 
 
+def _adapter_sizes(collection: dict) -> list[int]:
+    return sorted(int(key.split("_")[1]) for key in collection if key.startswith("adapter_"))
+
+
+def _over_game(collection: dict, key: str):
+    game, value = collection.get("game"), collection.get(key)
+    return value / game if game and value is not None else None
+
+
+def _collection_rows(collection: dict) -> list[str]:
+    """Rows (2)-(4) of the collection table: the generic wrapper and the lean adapter."""
+    rows = [("(2) TorchRL `PettingZooWrapper` + `Collector`, random policy", "wrapper")]
+    rows += [(f"(3) lean adapter ({n} games) + `Collector`, exploration policies", f"adapter_{n}")
+             for n in _adapter_sizes(collection)]
+    widest = max(_adapter_sizes(collection), default=None)
+    rows.append((f"(4) lean adapter ({widest} games) + `Collector`, uniform random actions", "uniform"))
+    return [f"| {label} | {_num(collection.get(key))} | {_num(_over_game(collection, key), '.2f')} |"
+            for label, key in rows]
+
+
+def _collection_goal(collection: dict) -> list[str]:
+    """The goal line: the best adapter setting with the networks against the raw game."""
+    sizes = _adapter_sizes(collection)
+    if not sizes:
+        return [_ratio_line("(3) / (1)", None, ".2f", ">= 0.50", None)]
+    best = max(sizes, key=lambda n: _over_game(collection, f"adapter_{n}") or 0.0)
+    ratio = _over_game(collection, f"adapter_{best}")
+    return [_ratio_line(f"(3) / (1), {best} games", ratio, ".2f", ">= 0.50",
+                        ratio is not None and ratio >= 0.50)]
+
+
 def render_markdown(results: dict, machine: dict, *, profile: str, command: str, date: str) -> str:
     """The suite's figures as Markdown. A figure a benchmark no longer returns shows as n/a."""
     world, game, collection, updates = results["world"], results["game"], results["collection"], results["update"]
@@ -133,16 +164,12 @@ def render_markdown(results: dict, machine: dict, *, profile: str, command: str,
         "",
         f"## Collection (`python -m benchmarks.collection_speed`, {results['seconds']['collection']:.1f} s)",
         "",
-        "| collection | env steps/s |",
-        "|---|---:|",
-        f"| (1) raw game, random actions | {_num(c('game'))} |",
-        f"| (2) TorchRL `PettingZooWrapper` + `Collector`, random policy | {_num(c('wrapper'))} |",
-        f"| (3) lean adapter + `Collector`, exploration policies | {_num(c('adapter'))} |",
+        "| collection | env steps/s | / (1) |",
+        "|---|---:|---:|",
+        f"| (1) raw game, random actions | {_num(c('game'))} | 1.00 |",
+        *_collection_rows(collection),
         "",
-        _ratio_line("(3) / (1)", c("adapter_over_game"), ".2f", ">= 0.50",
-                    c("adapter_over_game") is not None and c("adapter_over_game") >= 0.50),
-        f"- (2) / (1) = {_num(c('wrapper_over_game'), '.2f')}; (3) / (2) = "
-        + (f"{c('adapter') / c('wrapper'):.1f}x" if c("adapter") and c("wrapper") else "n/a"),
+        *_collection_goal(collection),
         "",
         f"## TD3 update (`python -m benchmarks.update_speed`, {results['seconds']['update']:.1f} s)",
         "",
