@@ -61,8 +61,8 @@ A dict per agent (:mod:`amtc.observations`):
   with the goal at the current trial's start position, since no goal is set yet.
 
 Each call returns new arrays (the world caches the car's pose and map channel per physics step,
-and the game keeps the student's goal channel per goal, so a call costs microseconds). An
-unknown agent raises ``ValueError``.
+and its goal channel per goal, so a call costs microseconds). An unknown agent raises
+``ValueError``.
 
 ### Rewards
 
@@ -335,7 +335,6 @@ class raw_env(AECEnv):
         self.terminations = {agent: False for agent in self.agents}
         self.truncations = {agent: False for agent in self.agents}
         self._frozen: dict[str, dict[str, np.ndarray]] = {}
-        self._goal_parts: tuple[tuple[float, float], np.ndarray, np.ndarray] | None = None
         self._episode_over = False
         self._begin_trial(0)
         self._set_infos(self._turn_info())
@@ -444,24 +443,9 @@ class raw_env(AECEnv):
         return teacher_observation(self.world)
 
     def _student_view(self) -> dict[str, np.ndarray]:
-        """``student_observation`` of the world now, its goal parts drawn once per goal.
-
-        The goal disc costs more than the rest of the observation, and the goal is fixed for a
-        whole attempt, so the goal's state values and channel are kept from the first call for
-        that goal and joined to the teacher's view (the student's first seven state values and
-        first two channels) on later calls: the same arrays, at a fraction of the cost.
-        """
+        """The student's view of the world now, with the current goal (the start before it is set)."""
         goal = self._start_position if self._goal is None else self._goal
-        if self._goal_parts is None or self._goal_parts[0] != goal:
-            view = student_observation(self.world, goal, self.success_radius)
-            self._goal_parts = (goal, view["state"][7:].copy(), view["occupancy"][2:].copy())
-            return view
-        _, goal_state, goal_channel = self._goal_parts
-        view = teacher_observation(self.world)
-        return {
-            "state": np.concatenate((view["state"], goal_state)),
-            "occupancy": np.concatenate((view["occupancy"], goal_channel)),
-        }
+        return student_observation(self.world, goal, self.success_radius)
 
     def render(self) -> np.ndarray | None:
         """An RGB picture (480, 480, 3) of the current trial: start, goal, both paths, the car."""
@@ -483,7 +467,7 @@ class raw_env(AECEnv):
     _EPISODE_STATE = (
         "agents", "rewards", "_cumulative_rewards", "terminations", "truncations", "infos",
         "agent_selection", "_frozen", "_episode_over", "_trial", "_teacher_index", "_phase",
-        "_phase_step", "_goal", "_teacher_path", "_start_position", "_goal_parts",
+        "_phase_step", "_goal", "_teacher_path", "_start_position",
     )
 
     def state_dict(self) -> dict:

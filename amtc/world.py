@@ -104,6 +104,8 @@ class CarWorld:
         self._generation = 0
         self.layout: Layout = ()
         self._obstacles = raster.obstacle_map(self.layout)
+        self._goal_key: tuple[float, float, float] | None = None
+        self._goal_channel = np.zeros((raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
         self.path: list[tuple[float, float]] = []
         self.steps = 0
         source = self.layout_source
@@ -373,9 +375,18 @@ class CarWorld:
         grid[0] = self._car_channel
         grid[1] = self._obstacles
         if goal is not None:
-            grid[2] = 0
-            raster.draw_disc(grid[2], goal[0], goal[1], goal_radius)
+            grid[2] = self._goal_disc(goal, goal_radius)
         return grid
+
+    def _goal_disc(self, goal: tuple[float, float], radius: float) -> np.ndarray:
+        """The goal channel, drawn once per goal: a goal stays fixed for a whole attempt, and
+        its disc costs more than the rest of the map."""
+        key = (float(goal[0]), float(goal[1]), float(radius))
+        if key != self._goal_key:
+            self._goal_channel = np.zeros((raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
+            raster.draw_disc(self._goal_channel, key[0], key[1], key[2])
+            self._goal_key = key
+        return self._goal_channel
 
     def clearance(self, x: float, y: float) -> float:
         """Distance from a point to the nearest wall or box of the current layout."""

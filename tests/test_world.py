@@ -242,3 +242,15 @@ def test_render_shows_the_arena(world):
     image = world.render(goal=(0.0, 0.0))
     assert image.shape == (480, 480, 3) and image.dtype == np.uint8
     assert len(np.unique(image.reshape(-1, 3), axis=0)) >= 5
+
+
+def test_goal_channel_follows_the_goal_and_radius(world):
+    first = world.occupancy(goal=(2.0, -1.0))[2]
+    moved = world.occupancy(goal=(-4.0, 3.0))[2]
+    wider = world.occupancy(goal=(-4.0, 3.0), goal_radius=2.0)[2]
+    again = world.occupancy(goal=(2.0, -1.0))[2]
+    assert not np.array_equal(first, moved)
+    assert wider.sum() > moved.sum()
+    assert np.array_equal(first, again)
+    again[:] = 0
+    assert np.array_equal(world.occupancy(goal=(2.0, -1.0))[2], first)
