@@ -16,18 +16,20 @@ with ``state_dict()`` for an exact resume.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
-from torchrl.modules import AdditiveGaussianModule
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
 from amtc.models import LIGHT, NetworkConfig, make_action_spec, make_actor, make_critic
 from amtc.objectives import BCLoss
+from amtc.world import TIME_STEP
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,11 @@ class TD3Hyperparameters:
     critic_lr: float = 3e-4
     exploration_sigma: float = 0.1
     """Std of the Gaussian added to the actor's action while collecting, in action units."""
+    exploration_correlation: float = 0.0
+    """Correlation rho of the exploration noise from one turn to the next, in [0, 1). 0: i.i.d.
+    noise (``AdditiveGaussianModule``, the paper's). Above 0: an Ornstein-Uhlenbeck process
+    (``OrnsteinUhlenbeckProcessModule``) with that correlation per step and stationary std
+    ``exploration_sigma``, restarted at 0 on each agent's first turn of a trial."""
     critic_loss: str = "l2"
     """TorchRL ``distance_loss`` name; "l2" is the TD3 paper's squared error."""
 
@@ -54,6 +61,10 @@ class TD3Hyperparameters:
         for name in ("policy_noise", "noise_clip", "exploration_sigma"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"TD3Hyperparameters.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.exploration_correlation < 1.0:
+            raise ValueError(
+                f"TD3Hyperparameters.exploration_correlation must lie in [0, 1), got {self.exploration_correlation}"
+            )
         for name in ("actor_lr", "critic_lr"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"TD3Hyperparameters.{name} must be > 0, got {getattr(self, name)}")
@@ -63,6 +74,26 @@ class TD3Hyperparameters:
             raise ValueError(
                 f"TD3Hyperparameters.critic_loss must be 'l2', 'l1' or 'smooth_l1', got {self.critic_loss!r}"
             )
+
+
+def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bounded,
+                            device: torch.device) -> TensorDictModuleBase:
+    """TorchRL's exploration noise for one group; the noisy action is projected onto the box.
+
+    An Ornstein-Uhlenbeck step is ``n' = n - theta n dt + sigma sqrt(dt) W`` (TorchRL's form), so
+    with dt the physics step, ``theta = (1 - rho) / dt`` gives the correlation rho per step and
+    ``sigma = std * sqrt(1 - rho^2) / sqrt(dt)`` the stationary std.
+    """
+    std, rho = float(hyperparameters.exploration_sigma), float(hyperparameters.exploration_correlation)
+    if rho == 0.0:
+        return AdditiveGaussianModule(
+            spec=action_spec, sigma_init=std, sigma_end=std, action_key="action", device=device
+        )
+    return OrnsteinUhlenbeckProcessModule(
+        spec=action_spec, eps_init=1.0, eps_end=1.0, annealing_num_steps=1,
+        theta=(1.0 - rho) / TIME_STEP, sigma=std * math.sqrt(1.0 - rho**2) / math.sqrt(TIME_STEP),
+        dt=TIME_STEP, action_key="action", is_init_key="is_init", device=device,
+    )
 
 
 class TD3Agent:
@@ -80,8 +111,9 @@ class TD3Agent:
             slower (benchmarks/update_speed.py --vmap-critics); worth re-measuring on a GPU.
         device: where every network, optimiser state and batch lives.
 
-    ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds clipped
-    Gaussian noise, for collection.
+    ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds Gaussian
+    noise (i.i.d. or Ornstein-Uhlenbeck, see ``TD3Hyperparameters.exploration_correlation``) and
+    clips the action to the box, for collection.
     """
 
     def __init__(
@@ -117,13 +149,7 @@ class TD3Agent:
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
         self.target_updater = SoftUpdate(self.loss, tau=hyperparameters.tau)
 
-        self.exploration_module = AdditiveGaussianModule(
-            spec=self.action_spec,
-            sigma_init=float(hyperparameters.exploration_sigma),
-            sigma_end=float(hyperparameters.exploration_sigma),
-            action_key="action",
-            device=self.device,
-        )
+        self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device)
         self.exploration_policy = TensorDictSequential(self.actor, self.exploration_module)
 
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=hyperparameters.actor_lr)

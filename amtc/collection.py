@@ -19,6 +19,9 @@ from amtc.torchrl_env import TeacherStudentBatchEnv
 
 STUDENT_GROUP = "student"
 
+_POLICY_IO_KEYS = {"state", "occupancy", "is_init", "action"}
+"""What a policy reads and writes; any other entry it writes is its memory."""
+
 
 def teacher_group(index: int) -> str:
     return f"teacher_{index}"
@@ -43,7 +46,10 @@ class CurriculumPolicy(TensorDictModuleBase):
     """Writes ``action`` for every row from the policy of the agent whose turn it is.
 
     ``policies`` maps ``teacher_{k}`` and ``student`` to TensorDict modules reading flat
-    ``state`` / ``occupancy`` and writing ``action``.
+    ``state`` / ``occupancy`` (and ``is_init``) and writing ``action``. Whatever else a policy
+    writes (the Ornstein-Uhlenbeck module's noise and step count) is its memory: kept here per
+    group and game row and handed back on that row's next turn of the group, so temporally
+    correlated noise runs on across turns and restarts where ``is_init`` is set.
     """
 
     def __init__(self, policies: Mapping[str, TensorDictModuleBase], n_teachers: int,
@@ -53,8 +59,9 @@ class CurriculumPolicy(TensorDictModuleBase):
         self.n_teachers = n_teachers
         self.device = torch.device(device)
         self.in_keys = [("teacher", "state"), ("teacher", "occupancy"), ("student", "state"),
-                        ("student", "occupancy"), "phase", "teacher_index"]
+                        ("student", "occupancy"), "phase", "teacher_index", "is_init"]
         self.out_keys = ["action"]
+        self.memory: dict[str, dict[str, torch.Tensor]] = {}
 
     def _act(self, group: str, view: str, tensordict: TensorDictBase, rows: torch.Tensor,
              action: torch.Tensor) -> None:
@@ -72,8 +79,27 @@ class CurriculumPolicy(TensorDictModuleBase):
         if state.device != self.device:
             state, occupancy = state.to(self.device), occupancy.to(self.device)
         inputs = TensorDict({"state": state, "occupancy": occupancy}, batch_size=[count])
-        out = self.policies[group](inputs)["action"].to(action.device, torch.float32)
-        action.index_copy_(0, rows, out)
+        if "is_init" in tensordict.keys():
+            inputs["is_init"] = tensordict["is_init"].index_select(0, rows).to(self.device)
+        memory = self.memory.setdefault(group, {})
+        for key, value in memory.items():
+            inputs.set(key, value.index_select(0, rows))
+        out = self.policies[group](inputs)
+        for key in out.keys() - _POLICY_IO_KEYS - memory.keys():
+            value = out.get(key)
+            memory[key] = value.new_zeros((action.shape[0], *value.shape[1:]))
+        for key, value in memory.items():
+            value.index_copy_(0, rows, out.get(key))
+        action.index_copy_(0, rows, out["action"].to(action.device, torch.float32))
+
+    def memory_state_dict(self) -> dict:
+        """The policies' per-row memory, for an exact resume."""
+        return {group: {key: value.clone() for key, value in memory.items()}
+                for group, memory in self.memory.items()}
+
+    def load_memory_state_dict(self, state: dict) -> None:
+        self.memory = {group: {key: value.clone() for key, value in memory.items()}
+                       for group, memory in state.items()}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         phase = tensordict["phase"]

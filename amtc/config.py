@@ -206,7 +206,10 @@ class CollectorConfig(_Section):
 class TD3Config(_Section):
     """TD3, shared by teachers and student. ``gradient_steps`` is the number of gradient steps of
     each update of Algorithm 1; the same for every teacher count, so the student gets
-    ``goals_per_episode * gradient_steps`` steps an episode in every run."""
+    ``goals_per_episode * gradient_steps`` steps an episode in every run.
+    ``exploration_correlation`` (rho in [0, 1)): 0 is the paper's i.i.d. Gaussian exploration;
+    above 0 the noise is an Ornstein-Uhlenbeck process with that correlation per step and std
+    ``exploration_sigma`` (``amtc.agents.TD3Hyperparameters`` says more)."""
 
     SECTION: ClassVar[str] = "td3"
 
@@ -217,6 +220,7 @@ class TD3Config(_Section):
     noise_clip: float = 0.2
     policy_delay: int = 2
     exploration_sigma: float = 0.1
+    exploration_correlation: float = 0.0
     batch_size: int = 512
     buffer_size: int = 5000
     gradient_steps: int = 1
@@ -227,6 +231,7 @@ class TD3Config(_Section):
         self._require("lr", 0 < self.lr < math.inf, "positive and finite")
         for name in ("policy_noise", "noise_clip", "exploration_sigma"):
             self._require(name, 0 <= getattr(self, name) < math.inf, ">= 0 and finite")
+        self._require("exploration_correlation", 0 <= self.exploration_correlation < 1, "in [0, 1)")
         self._positive("policy_delay", "batch_size", "buffer_size", "gradient_steps")
         if self.buffer_size < self.batch_size:
             raise ConfigError(
@@ -237,7 +242,9 @@ class TD3Config(_Section):
 @dataclass(frozen=True)
 class NetworkConfig(_Section):
     """Actor/critic architecture: a named preset (``light`` for CPUs, ``paper`` for the paper's
-    CNN), each optional list replacing that part of the preset."""
+    CNN), each key that is not null replacing that part of the preset. ``map_pool`` max-pools the
+    map before the convolutions; ``car_frame`` adds the velocity and goal in the car's frame to
+    the state input (``amtc/models.py`` documents both)."""
 
     SECTION: ClassVar[str] = "network"
 
@@ -246,9 +253,12 @@ class NetworkConfig(_Section):
     kernels: tuple[int, ...] | None = None
     strides: tuple[int, ...] | None = None
     head: tuple[int, ...] | None = None
+    map_pool: int | None = None
+    car_frame: bool | None = None
 
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
+        self._require("map_pool", self.map_pool is None or self.map_pool > 0, "null or a positive integer")
         for name in ("conv_channels", "kernels", "strides", "head"):
             value = getattr(self, name)
             ok = value is None or (len(value) > 0 and all(v > 0 for v in value))
@@ -279,7 +289,10 @@ class BCConfig(_Section):
 @dataclass(frozen=True)
 class EvalConfig(_Section):
     """Evaluation of the student without exploration noise, every ``every_episodes`` episodes, on
-    a goal set drawn once from ``seed`` (the same for every run, so runs are comparable)."""
+    a goal set drawn once from ``seed`` (the same for every run, so runs are comparable).
+
+    Held-out goals lie at least 2 m from their start; ``max_goal_distance`` (metres, null: no
+    bound) keeps them within reach of short attempts (``max_steps``)."""
 
     SECTION: ClassVar[str] = "eval"
 
@@ -288,9 +301,13 @@ class EvalConfig(_Section):
     racetrack_goals: int = 50
     seed: int = 12345
     max_steps: int = 375
+    max_goal_distance: float | None = None
 
     def _validate(self) -> None:
         self._positive("every_episodes", "max_steps")
+        if self.max_goal_distance is not None:
+            self._require("max_goal_distance", math.isfinite(self.max_goal_distance) and self.max_goal_distance > 2.0,
+                          "null or a finite distance above 2.0 m (held-out goals are at least 2 m away)")
         self._non_negative("train_goals", "racetrack_goals", "seed")
 
 

@@ -30,12 +30,23 @@ the 2-core dev machine): a student TD3 update takes about 0.72 s with ``PAPER`` 
     state MLP  S (+2 in the critic) -> 64
     head       1632 -> 128 -> 128 -> 2 (actor) or 1 (critic)
 
+Two options, off in both presets (the ``default`` run config turns ``car_frame`` on):
+
+- ``map_pool``: max-pool the map by this factor before the convolutions (a coarser map, cheaper
+  convolutions; max keeps every occupied pixel).
+- ``car_frame``: append features computed from the state to the state MLP's input: the velocity
+  in the car's frame [forward, left], and for the student the goal in the car's frame
+  [forward, left, distance] / 11 m (:func:`car_frame_features`). They are exact functions of the
+  observation, so the task is unchanged; the network no longer has to learn the rotation by the
+  yaw before it can steer towards a goal.
+
 Initialisation is PyTorch's default, drawn from the global torch RNG: the caller seeds it
 (``torch.manual_seed``) once before building, and the same seed gives the same networks.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -45,6 +56,7 @@ from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
 from amtc.car import ACTION_HIGH, ACTION_LOW
+from amtc.layouts import ARENA_HALF
 
 MAP_SIZE = 75
 ACTION_DIM = 2
@@ -59,6 +71,11 @@ class NetworkConfig:
     strides: tuple[int, ...]
     state_hidden: int
     head_hidden: tuple[int, ...]
+    map_pool: int = 1
+    """Max-pool the map by this factor before the convolutions (1: none); max keeps every occupied
+    pixel, so obstacles, the car and the goal survive at the coarser resolution."""
+    car_frame: bool = False
+    """Also feed the state MLP the velocity and (for the student) the goal in the car's own frame."""
 
     def __post_init__(self):
         for name in ("conv_channels", "kernel_sizes", "strides", "head_hidden"):
@@ -74,12 +91,18 @@ class NetworkConfig:
                 "NetworkConfig.conv_channels, kernel_sizes and strides must have the same length, got "
                 f"{len(self.conv_channels)}, {len(self.kernel_sizes)} and {len(self.strides)}"
             )
-        if not (isinstance(self.state_hidden, int) and self.state_hidden > 0):
-            raise ValueError(f"NetworkConfig.state_hidden must be a positive int, got {self.state_hidden!r}")
+        for name in ("state_hidden", "map_pool"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
+                raise ValueError(f"NetworkConfig.{name} must be a positive int, got {value!r}")
+        if not isinstance(self.car_frame, bool):
+            raise ValueError(f"NetworkConfig.car_frame must be a bool, got {self.car_frame!r}")
 
     def map_output_size(self, map_size: int = MAP_SIZE) -> int:
         """Side of the last conv layer's output; ValueError if the stack does not fit the map."""
-        size = map_size
+        if map_size % self.map_pool:
+            raise ValueError(f"NetworkConfig.map_pool ({self.map_pool}) must divide the map size ({map_size})")
+        size = map_size // self.map_pool
         for kernel, stride in zip(self.kernel_sizes, self.strides):
             if size < kernel:
                 raise ValueError(
@@ -127,6 +150,41 @@ def _mlp(in_features: int, hidden: tuple[int, ...], out_features: int) -> nn.Seq
     return nn.Sequential(*layers)
 
 
+def car_frame_size(state_dim: int) -> int:
+    """Entries :func:`car_frame_features` adds: 2 (velocity), plus 3 (goal) for a student state."""
+    return 2 + (3 if state_dim >= 9 else 0)
+
+
+def car_frame_features(state: torch.Tensor) -> torch.Tensor:
+    """``state`` with the car-frame velocity [forward, left] (m/s) appended, and for a student
+    state (9 entries, goal last) the goal [forward, left, distance] / ``ARENA_HALF``.
+
+    The world-frame state makes a network learn the rotation by the yaw before it can steer;
+    these features are exact functions of the same state, so they add no information.
+    """
+    yaw = state[..., 4] * math.pi
+    cos, sin = torch.cos(yaw), torch.sin(yaw)
+    vx, vy = state[..., 5], state[..., 6]
+    extra = [cos * vx + sin * vy, cos * vy - sin * vx]
+    if state.shape[-1] >= 9:
+        dx, dy = state[..., 7] - state[..., 0], state[..., 8] - state[..., 1]
+        extra += [(cos * dx + sin * dy) / ARENA_HALF, (cos * dy - sin * dx) / ARENA_HALF,
+                  torch.hypot(dx, dy) / ARENA_HALF]
+    return torch.cat([state, torch.stack(extra, dim=-1)], dim=-1)
+
+
+def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
+    """(B, C, H, W) -> (B, C, H / factor, W / factor), the max of each factor x factor block.
+
+    A reshape and ``amax``, which works on the uint8 maps themselves: converting to float after
+    pooling touches ``factor ** 2`` times fewer values (``nn.MaxPool2d`` needs floats and cost
+    more than the convolutions).
+    """
+    batch, channels, height, width = maps.shape
+    blocks = maps.reshape(batch, channels, height // factor, factor, width // factor, factor)
+    return blocks.amax(dim=(3, 5))
+
+
 class MapStateEncoder(nn.Module):
     """Features of (vector, map): conv stack over the map, one linear layer over the vector.
 
@@ -146,11 +204,15 @@ class MapStateEncoder(nn.Module):
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
         self.map_channels = map_channels
         self.map_size = map_size
+        self.map_pool = network.map_pool
         self.out_features = in_channels * network.map_output_size(map_size) ** 2 + network.state_hidden
 
     def forward(self, vector: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
         batch_shape = occupancy.shape[:-3]
-        maps = occupancy.reshape(-1, *occupancy.shape[-3:]).to(torch.float32)
+        maps = occupancy.reshape(-1, *occupancy.shape[-3:])
+        if self.map_pool > 1:
+            maps = max_pool_map(maps, self.map_pool)
+        maps = maps.to(torch.float32)
         map_features = self.conv(maps).reshape(*batch_shape, -1)
         return torch.cat([map_features, self.vector(vector)], dim=-1)
 
@@ -173,14 +235,18 @@ class ConvActor(nn.Module):
         action_high = torch.as_tensor(action_high, dtype=torch.float32)
         if action_low.shape != action_high.shape or action_low.ndim != 1 or not (action_low < action_high).all():
             raise ValueError(f"action bounds must be 1-d with low < high, got {action_low} and {action_high}")
+        self.car_frame = network.car_frame
+        vector_dim = state_dim + (car_frame_size(state_dim) if self.car_frame else 0)
         self.encoder = MapStateEncoder(
-            vector_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size
+            vector_dim=vector_dim, map_channels=map_channels, network=network, map_size=map_size
         )
         self.head = _mlp(self.encoder.out_features, network.head_hidden, action_low.numel())
         self.register_buffer("action_low", action_low)
         self.register_buffer("action_high", action_high)
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+        if self.car_frame:
+            state = car_frame_features(state)
         squashed = torch.tanh(self.head(self.encoder(state, occupancy)))
         return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
 
@@ -198,12 +264,16 @@ class ConvCritic(nn.Module):
         map_size: int = MAP_SIZE,
     ):
         super().__init__()
+        self.car_frame = network.car_frame
+        vector_dim = state_dim + action_dim + (car_frame_size(state_dim) if self.car_frame else 0)
         self.encoder = MapStateEncoder(
-            vector_dim=state_dim + action_dim, map_channels=map_channels, network=network, map_size=map_size
+            vector_dim=vector_dim, map_channels=map_channels, network=network, map_size=map_size
         )
         self.head = _mlp(self.encoder.out_features, network.head_hidden, 1)
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        if self.car_frame:
+            state = car_frame_features(state)
         return self.head(self.encoder(torch.cat([state, action], dim=-1), occupancy))
 
 

@@ -303,6 +303,11 @@ class raw_env(AECEnv):
         return self._teacher_index
 
     @property
+    def phase_step(self) -> int:
+        """Steps taken in the current phase: 0 on the acting agent's first turn of a trial."""
+        return self._phase_step
+
+    @property
     def goal(self) -> tuple[float, float] | None:
         """The current trial's goal, ``None`` until its teacher has set it."""
         return self._goal

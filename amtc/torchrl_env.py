@@ -14,7 +14,9 @@ Keys of each row (batch ``[num_games]``), at the root (the state an agent acts i
 - ``("student", "state" | "occupancy")``: the student's view (9,) / (3, 75, 75); under ``next``
   on the attempt's last step, where the attempt ended (before the next trial starts).
 - ``phase`` (0 teacher, 1 student), ``teacher_index`` (acting or goal-setting teacher),
-  ``trial`` (index in the episode).
+  ``trial`` (index in the episode); ``is_init`` (bool): the acting agent's first turn of the
+  trial, where temporally correlated exploration noise starts afresh (TorchRL's ``is_init``
+  convention, per agent turn rather than per episode).
 - ``trial_done``, ``success``, ``student_reward``, ``teacher_reward``, ``final_distance``: the
   trial's outcome, set on the step that ends it; ``episode_done``: the step ends an episode
   (N * m trials).
@@ -79,6 +81,11 @@ class _GoalGame:
     def episode_over(self) -> bool:
         return self.trial >= self.n_trials
 
+    @property
+    def phase_step(self) -> int:
+        """Steps taken in the current trial (every step is the student's)."""
+        return self.env.world.steps
+
     def state_dict(self) -> dict:
         return {"env": self.env.state_dict(), "trial": self.trial, "observation": self.observation}
 
@@ -107,7 +114,7 @@ def _spec(num_games: int, device) -> Composite:
             state=Unbounded(shape=(num_games, 9), device=device), occupancy=maps(3),
             shape=(num_games,),
         ),
-        phase=index(), teacher_index=index(), trial=index(),
+        phase=index(), teacher_index=index(), trial=index(), is_init=flag(),
         trial_done=flag(), success=flag(), episode_done=flag(),
         student_reward=number(), teacher_reward=number(), final_distance=number(),
         shape=(num_games,),
@@ -169,7 +176,7 @@ class TeacherStudentBatchEnv(EnvBase):
             student = game.observe(_STUDENT) if 1 in phases else None
         return {
             "teacher": teacher, "student": student, "phase": phase,
-            "teacher_index": teacher_index, "trial": game.trial,
+            "teacher_index": teacher_index, "trial": game.trial, "is_init": game.phase_step == 0,
             "trial_done": False, "success": False, "episode_done": False, "student_reward": 0.0,
             "teacher_reward": 0.0, "final_distance": 0.0,
         }
@@ -237,8 +244,8 @@ class TeacherStudentBatchEnv(EnvBase):
             views[group] = {"state": torch.from_numpy(state), "occupancy": torch.from_numpy(occupancy)}
         index = torch.tensor([(r["phase"], r["teacher_index"], r["trial"]) for r in rows],
                              dtype=torch.int64)
-        flags = torch.tensor([(r["trial_done"], r["success"], r["episode_done"]) for r in rows],
-                             dtype=torch.bool)
+        flags = torch.tensor([(r["trial_done"], r["success"], r["episode_done"], r["is_init"])
+                              for r in rows], dtype=torch.bool)
         numbers = torch.tensor([(r["student_reward"], r["teacher_reward"], r["final_distance"])
                                 for r in rows], dtype=torch.float32)
         done_flags = torch.tensor([False] * n if done is None else done, dtype=torch.bool).reshape(n, 1)
@@ -247,6 +254,7 @@ class TeacherStudentBatchEnv(EnvBase):
                 **views,
                 "phase": index[:, 0], "teacher_index": index[:, 1], "trial": index[:, 2],
                 "trial_done": flags[:, 0:1], "success": flags[:, 1:2], "episode_done": flags[:, 2:3],
+                "is_init": flags[:, 3:4],
                 "student_reward": numbers[:, 0:1], "teacher_reward": numbers[:, 1:2],
                 "final_distance": numbers[:, 2:3],
                 "done": done_flags, "terminated": done_flags.clone(),

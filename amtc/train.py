@@ -52,12 +52,26 @@ TURNS_PER_BATCH = 32
 """Turns each game takes per collector batch."""
 
 
+def _config_keys_help() -> str:
+    """Every config key with its value in the default preset, one per line, for ``--help``."""
+    def flatten(data: dict, prefix: str = ""):
+        for key, value in data.items():
+            if isinstance(value, dict):
+                yield from flatten(value, f"{prefix}{key}.")
+            else:
+                yield f"  {prefix}{key}={'null' if value is None else value}"
+    return "\n".join(flatten(config_to_dict(load_config(None))))
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m amtc.train",
         description="Train teachers and a student (Adversarial Multi-Teacher Curriculum Design).",
-        epilog=f"Presets: {', '.join(preset_names())}. Overrides: dotted keys, e.g. td3.lr=1e-3 "
-               "game.n_teachers=2 bc.target=trace.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"presets: {', '.join(preset_names())}\n\n"
+               "overrides: dotted keys, e.g. td3.lr=1e-3 game.n_teachers=2 bc.target=trace;\n"
+               "the keys, with their values in the default preset (amtc/config.py documents them):\n"
+               + _config_keys_help(),
     )
     parser.add_argument("--config", default=None, help="a preset name or a YAML file (default: default)")
     parser.add_argument("--out", default=None, help="run folder (default: runs/<preset>-seed<seed>)")
@@ -98,10 +112,11 @@ def make_network(config: Config) -> NetworkConfig:
     preset = PRESETS[config.network.preset]
     changes = {}
     for key, name in (("conv_channels", "conv_channels"), ("kernels", "kernel_sizes"),
-                      ("strides", "strides"), ("head", "head_hidden")):
+                      ("strides", "strides"), ("head", "head_hidden"), ("map_pool", "map_pool"),
+                      ("car_frame", "car_frame")):
         value = getattr(config.network, key)
         if value is not None:
-            changes[name] = tuple(value)
+            changes[name] = tuple(value) if isinstance(value, (list, tuple)) else value
     return NetworkConfig(**{**preset.__dict__, **changes})
 
 
@@ -111,7 +126,7 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
     hyper = TD3Hyperparameters(
         gamma=td3.gamma, tau=td3.tau, policy_noise=td3.policy_noise, noise_clip=td3.noise_clip,
         policy_delay=td3.policy_delay, actor_lr=td3.lr, critic_lr=td3.lr,
-        exploration_sigma=td3.exploration_sigma,
+        exploration_sigma=td3.exploration_sigma, exploration_correlation=td3.exploration_correlation,
     )
     network = make_network(config)
     agents: dict[str, TD3Agent] = {}
@@ -154,7 +169,7 @@ def make_buffers(config: Config) -> dict:
 
 def make_eval_sets(config: Config) -> dict:
     common = dict(n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
-                  success_radius=config.game.success_radius)
+                  success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance)
     sets = {"train": make_eval_cases(config.game.layout, config.eval.train_goals, config.eval.seed, **common)}
     if config.eval.racetrack_goals:
         sets["racetrack"] = make_eval_cases("racetrack", config.eval.racetrack_goals, config.eval.seed + 1, **common)
@@ -201,7 +216,7 @@ def _mean(values) -> float | None:
 
 # The run -------------------------------------------------------------------------------------
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
 CHECKPOINTS_KEPT = 2
 
 
@@ -273,7 +288,7 @@ class TrainState:
 
 
 def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent], buffers: dict,
-                    env: TeacherStudentBatchEnv, assembler: TrialAssembler) -> Path:
+                    env: TeacherStudentBatchEnv, assembler: TrialAssembler, policy: CurriculumPolicy) -> Path:
     """Everything the run needs to continue exactly, written atomically; older ones pruned."""
     path = run.checkpoint_path(state.episodes)
     atomic_torch_save({
@@ -284,6 +299,7 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
         "buffers": {group: buffer_state_dict(buffer) for group, buffer in buffers.items()},
         "env": env.state_dict(),
         "assembler": assembler.state_dict(),
+        "exploration_memory": policy.memory_state_dict(),
         "torch_rng": torch.get_rng_state(),
     }, path)
     kept = sorted(run.checkpoints.glob("episode_*.pt"))
@@ -371,6 +387,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
                               config.game.n_teachers, device=device)
     collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
     if checkpoint is not None:
+        policy.load_memory_state_dict(checkpoint["exploration_memory"])
         torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
     tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
     if tb is not None and checkpoint is not None:
@@ -424,7 +441,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
             if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
                 every = config.log.checkpoint_every_episodes
                 state.next_checkpoint = (state.episodes // every + 1) * every
-                save_checkpoint(run, state, agents, buffers, env, assembler)
+                save_checkpoint(run, state, agents, buffers, env, assembler, policy)
             bar.set_postfix(success=f"{state.last_success:.2f}",
                             steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
             if finished or stop_request.requested:

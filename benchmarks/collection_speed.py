@@ -3,10 +3,11 @@
 (1) the raw AEC game under uniform random actions (one game, the acting agent observed each
 turn); (2) TorchRL's generic ``PettingZooWrapper`` over one game with a ``Collector`` and a random
 policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over ``num_envs`` games with a
-``Collector`` and the real exploration policies (light networks), for each ``--num-envs``;
+``Collector`` and the default preset's exploration policies (light networks with car-frame
+features, Ornstein-Uhlenbeck noise), for each ``--num-envs``;
 (4) the same at the largest ``num_envs`` with uniform random actions instead of the networks,
 which separates the networks' cost from the adapter's and the collector's. Goal: (3) >= 50% of
-(1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32]``. torch runs on one
+(1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32 64]``. torch runs on one
 thread, as in training.
 """
 
@@ -75,7 +76,7 @@ def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True) -> fl
 
 
 def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
-            num_envs: tuple[int, ...] = (8, 32)) -> dict[str, float]:
+            num_envs: tuple[int, ...] = (8, 32, 64)) -> dict[str, float]:
     torch.set_num_threads(1)
     widest = max(num_envs)
     rates: dict[str, list[float]] = {"game": [], "wrapper": [], "uniform": []}
@@ -92,7 +93,7 @@ def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 32])
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 32, 64])
     args = parser.parse_args()
     r = measure(args.repeats, num_envs=tuple(args.num_envs))
     game, widest = r["game"], max(args.num_envs)

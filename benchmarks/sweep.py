@@ -67,14 +67,16 @@ class Scale:
 SCALES = {
     "cpu": Scale(
         overrides=(
-            "network.preset=light", "td3.batch_size=128", "td3.buffer_size=20000",
-            "td3.gradient_steps=8", "game.teacher_steps=60", "game.student_steps=90",
-            "eval.max_steps=90", "eval.every_episodes=10", "eval.train_goals=20",
-            "eval.racetrack_goals=10",
+            "network.preset=light", "network.car_frame=true", "td3.batch_size=128",
+            "td3.buffer_size=20000", "td3.gradient_steps=2", "td3.exploration_sigma=0.5",
+            "td3.exploration_correlation=0.9", "game.teacher_steps=60", "game.student_steps=90",
+            "eval.max_steps=90", "eval.max_goal_distance=5", "eval.every_episodes=40",
+            "eval.train_goals=50", "eval.racetrack_goals=20",
         ),
         env_steps=100_000,
-        about="the paper presets made affordable on a CPU: light network, batch 128, 8 gradient "
-              "steps an update (as the default preset), 60/90-step trials, 20 + 10 evaluation goals",
+        about="the paper presets made affordable on a CPU with the default preset's settings: light "
+              "network with car-frame features, batch 128, 2 gradient steps an update, correlated "
+              "exploration, 60/90-step trials, 50 + 20 held-out goals within 5 m",
     ),
     "paper": Scale(overrides=(), env_steps=25_000_000,
                    about="the presets unchanged (paper network and trials; for a GPU); 25M env "

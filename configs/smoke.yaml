@@ -1,4 +1,4 @@
-# Smoke test: every code path of training (warm-up, updates, evaluation, checkpoint) in under a minute on 2 CPU cores; not meant to learn.
+# Smoke test: every code path of training (warm-up, updates, evaluation, checkpoint) in under a minute on 2 CPU cores, with the default preset's car-frame features and correlated exploration; not meant to learn.
 episodes: 4
 game:
   teacher_steps: 40
@@ -8,9 +8,12 @@ collector:
   warmup_episodes: 1
 network:
   preset: light
+  car_frame: true
 td3:
   batch_size: 16
   buffer_size: 1000
+  exploration_sigma: 0.5
+  exploration_correlation: 0.9
 eval:
   every_episodes: 1
   train_goals: 4

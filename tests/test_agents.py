@@ -4,6 +4,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 
 from amtc.agents import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.models import MAP_SIZE, NetworkConfig, make_actor, make_critic
@@ -243,3 +244,53 @@ def test_critic_target_is_the_clipped_double_q_td0_target():
     not_terminated = (~batch["next", "terminated"]).float()
     expected = batch["next", "reward"] + gamma * not_terminated * torch.minimum(*next_q)
     torch.testing.assert_close(metadata["target_value"], expected.squeeze(-1))
+
+
+def test_correlated_exploration_is_an_ou_process_with_the_asked_correlation_and_std():
+    rho, std = 0.9, 0.05
+    torch.manual_seed(0)
+    agent = make_agent(state_dim=7, map_channels=2, network=TINY,
+                       hyperparameters=TD3Hyperparameters(exploration_sigma=std, exploration_correlation=rho))
+    assert isinstance(agent.exploration_module, OrnsteinUhlenbeckProcessModule)
+    # A batch of independent rows, stepped 200 turns, the policy's memory handed back each turn.
+    rows = 512
+    td = transitions(rows, 7, 2, seed=1).select("state", "occupancy")
+    td["is_init"] = torch.ones(rows, 1, dtype=torch.bool)
+    with torch.no_grad():
+        mean = agent.actor(td.clone())["action"]
+        noise = []
+        for _ in range(200):
+            td = agent.exploration_policy(td)
+            noise.append(td["action"] - mean)
+            td["is_init"] = torch.zeros(rows, 1, dtype=torch.bool)
+    noise = torch.stack(noise)[100:]  # stationary part
+    inside = (mean > LOW + 0.3) & (mean < HIGH - 0.3)  # rows the box clipping does not touch
+    first, second = noise[:-1][:, inside.all(-1)], noise[1:][:, inside.all(-1)]
+    correlation = ((first * second).mean() / (first * first).mean()).item()
+    assert abs(correlation - rho) < 0.03
+    assert abs(first.std().item() - std) < 0.1 * std
+
+
+def test_correlated_exploration_restarts_on_is_init_and_stays_in_the_box():
+    torch.manual_seed(0)
+    agent = make_agent(state_dim=7, map_channels=2, network=TINY,
+                       hyperparameters=TD3Hyperparameters(exploration_sigma=2.0, exploration_correlation=0.95))
+    td = transitions(64, 7, 2, seed=2).select("state", "occupancy")
+    td["is_init"] = torch.zeros(64, 1, dtype=torch.bool)
+    with torch.no_grad():
+        for _ in range(20):
+            td = agent.exploration_policy(td)
+            assert ((td["action"] >= LOW) & (td["action"] <= HIGH)).all()
+        carried = td["_ou_prev_noise"].abs().mean()
+        td["is_init"] = torch.ones(64, 1, dtype=torch.bool)
+        td = agent.exploration_policy(td)
+    # After a restart the noise is one step's worth: std * sqrt(1 - rho^2), far below what ran on.
+    assert td["_ou_prev_noise"].abs().mean() < 0.5 * carried
+    assert (td["_ou_steps"] == 1).all()
+
+
+def test_zero_correlation_keeps_the_papers_iid_gaussian_module():
+    agent = make_agent(state_dim=7, map_channels=2, network=TINY)
+    assert isinstance(agent.exploration_module, AdditiveGaussianModule)
+    with pytest.raises(ValueError, match="exploration_correlation"):
+        TD3Hyperparameters(exploration_correlation=1.0)

@@ -110,3 +110,41 @@ def test_no_curriculum_rows_carry_the_student_view_only():
     assert batch["student", "occupancy"][..., 0, :, :].flatten(-2).any(-1).all()
     collector.shutdown()
     env.close()
+
+
+class TurnCounter(TensorDictModuleBase):
+    """Counts its own turns since ``is_init`` in a memory entry; writes the count as throttle."""
+
+    def __init__(self):
+        super().__init__()
+        self.in_keys, self.out_keys = ["state", "is_init"], ["action", "turns"]
+
+    def forward(self, tensordict):
+        previous = tensordict.get("turns", torch.zeros(tensordict.shape[0], dtype=torch.int64))
+        turns = torch.where(tensordict["is_init"].reshape(-1), 0, previous + 1)
+        action = torch.stack([turns.float() / 100, torch.zeros_like(turns, dtype=torch.float32)], -1)
+        return tensordict.update({"action": action, "turns": turns})
+
+
+def test_is_init_marks_each_agents_first_turn_and_policy_memory_runs_on_between_turns():
+    torch.manual_seed(0)
+    env = TeacherStudentBatchEnv(3, seed=0, **GAME)
+    policy = CurriculumPolicy({"teacher_0": TurnCounter(), "teacher_1": TurnCounter(),
+                               "student": TurnCounter()}, n_teachers=2)
+    collector = make_collector(env, policy, frames_per_batch=3 * 40)
+    batch = next(iter(collector)).clone()
+    collector.shutdown()
+    for game in range(3):
+        rows = batch[game]
+        phase, trial = rows["phase"], rows["trial"]
+        turn_of_agent = torch.ones(len(rows), dtype=torch.bool)
+        turn_of_agent[1:] = (phase[1:] != phase[:-1]) | (trial[1:] != trial[:-1])
+        assert torch.equal(rows["is_init"].reshape(-1), turn_of_agent)
+        turns = (rows["action"][:, 0] * 100).round().long()
+        expected, count = [], -1
+        for first in turn_of_agent.tolist():
+            count = 0 if first else count + 1
+            expected.append(count)
+        assert turns.tolist() == expected
+    assert 0 < int(batch["is_init"].sum()) < batch.numel()
+    assert set(policy.memory_state_dict()) == {"teacher_0", "teacher_1", "student"}

@@ -1,3 +1,6 @@
+import math
+from dataclasses import replace
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -9,6 +12,8 @@ from amtc.models import (
     ConvActor,
     ConvCritic,
     NetworkConfig,
+    car_frame_features,
+    max_pool_map,
     make_action_spec,
     make_actor,
     make_critic,
@@ -139,3 +144,64 @@ def test_conv_stack_larger_than_the_map_raises():
     )
     with pytest.raises(ValueError, match="do not fit"):
         make_actor(state_dim=7, map_channels=2, network=network)
+
+
+def test_car_frame_features_by_hand():
+    # The car at (1, 2) facing +y (yaw pi/2) moving at (0, 3) m/s; the goal 4 m to its left.
+    state = torch.tensor([1.0, 2.0, 0.0, 0.0, 0.5, 0.0, 3.0, -3.0, 2.0])
+    features = car_frame_features(state)
+    assert torch.equal(features[:9], state)
+    expected = torch.tensor([3.0, 0.0, 0.0, 4.0 / 11.0, 4.0 / 11.0])
+    assert torch.allclose(features[9:], expected, atol=1e-6)
+    teacher = car_frame_features(state[:7].expand(3, 7))
+    assert teacher.shape == (3, 9) and torch.allclose(teacher[:, 7:], torch.tensor([3.0, 0.0]), atol=1e-6)
+
+
+def test_car_frame_features_turn_with_the_car():
+    # Rotating the whole scene (car, velocity, goal) about the origin leaves the car-frame part alone.
+    generator = torch.Generator().manual_seed(3)
+    state, _ = observation((16,), 9, 3, generator)
+    state[:, 4] = torch.rand(16, generator=generator) * 2 - 1
+    angle = 0.7
+    rot = torch.tensor([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    turned = state.clone()
+    for columns in ((0, 1), (5, 6), (7, 8)):
+        turned[:, list(columns)] = state[:, list(columns)] @ rot.T
+    turned[:, 4] = state[:, 4] + angle / math.pi
+    assert torch.allclose(car_frame_features(turned)[:, 9:], car_frame_features(state)[:, 9:], atol=1e-5)
+
+
+def test_car_frame_and_map_pool_options_build_working_networks():
+    network = replace(LIGHT, map_pool=3, kernel_sizes=(5, 3), strides=(2, 2), car_frame=True)
+    assert network.map_output_size() == 5
+    generator = torch.Generator().manual_seed(4)
+    state, occupancy = observation((6,), 9, 3, generator)
+    actor = ConvActor(state_dim=9, map_channels=3, network=network, action_low=LOW, action_high=HIGH)
+    critic = ConvCritic(state_dim=9, map_channels=3, network=network)
+    assert critic.encoder.out_features == 32 * 5 * 5 + 64
+    action = actor(state, occupancy)
+    assert action.shape == (6, 2) and critic(state, occupancy, action).shape == (6, 1)
+    # The goal now reaches the actor through the car-frame features as well as the raw state.
+    moved = state.clone()
+    moved[:, 7] += 3.0
+    assert not torch.allclose(actor(moved, occupancy), action)
+
+
+def test_map_pool_keeps_every_occupied_pixel():
+    generator = torch.Generator().manual_seed(5)
+    maps = (torch.rand(4, 3, MAP_SIZE, MAP_SIZE, generator=generator) < 0.05).to(torch.uint8)
+    pooled = max_pool_map(maps, 5)
+    assert pooled.shape == (4, 3, 15, 15) and pooled.dtype == torch.uint8
+    expected = torch.nn.functional.max_pool2d(maps.float(), 5).to(torch.uint8)
+    assert torch.equal(pooled, expected)
+
+
+@pytest.mark.parametrize("kwargs", [dict(map_pool=0), dict(car_frame=1)])
+def test_bad_network_options_raise(kwargs):
+    with pytest.raises(ValueError, match="NetworkConfig"):
+        replace(LIGHT, **kwargs)
+
+
+def test_map_pool_must_divide_the_map():
+    with pytest.raises(ValueError, match="map_pool"):
+        replace(LIGHT, map_pool=4, kernel_sizes=(3, 3), strides=(1, 1)).map_output_size()

@@ -103,3 +103,29 @@ def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_pat
     assert finished
     assert all(row["loss_teacher_critic"] == "" and row["loss_teacher_actor"] == "" for row in metrics)
     assert any(row["loss_bc"] != "" for row in metrics)
+
+
+def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
+    from amtc.train import make_agents, make_eval_sets
+
+    config = load_config("smoke", ["network.car_frame=true", "network.map_pool=3", "network.kernels=[5,3]",
+                                   "network.strides=[2,2]", "eval.max_goal_distance=4.5"])
+    agents = make_agents(config, torch.device("cpu"))
+    for agent in agents.values():
+        assert agent.actor.module.car_frame
+        assert agent.actor.module.encoder.map_pool == 3
+    for cases in make_eval_sets(config).values():
+        assert all(2.0 <= case.distance <= 4.5 for case in cases)
+
+
+def test_help_lists_every_config_key(capsys):
+    from amtc.config import config_to_dict
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for section, values in config_to_dict(load_config(None)).items():
+        for key in values if isinstance(values, dict) else [None]:
+            name = section if key is None else f"{section}.{key}"
+            assert f"  {name}=" in text, name
