@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -169,14 +170,39 @@ def _map_tensors(tree: dict, function) -> None:
             _map_tensors(value, function)
 
 
+_PACKED = "packed_bits"
+"""Key of the dict that stands in a checkpoint for a 0/1 uint8 tensor packed 8 values a byte."""
+
+
+def _pack_binary(tensor: torch.Tensor):
+    """A 0/1 uint8 tensor (the maps) as ``{packed_bits, shape}``, 8x smaller; others as they are."""
+    if tensor.dtype != torch.uint8 or tensor.numel() == 0 or bool((tensor > 1).any()):
+        return tensor
+    packed = np.packbits(tensor.contiguous().numpy().reshape(-1))
+    return {_PACKED: torch.from_numpy(packed), "shape": tuple(tensor.shape)}
+
+
+def _unpack_binary(tree: dict) -> None:
+    for key, value in tree.items():
+        if isinstance(value, dict) and _PACKED in value:
+            shape = value["shape"]
+            bits = np.unpackbits(value[_PACKED].numpy(), count=int(np.prod(shape)))
+            tree[key] = torch.from_numpy(bits.reshape(shape))
+        elif isinstance(value, dict):
+            _unpack_binary(value)
+
+
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
-    """The buffer's ``state_dict`` with only its filled rows: a checkpoint of a buffer that is
-    not yet full is that much smaller (the storage is allocated at its full size)."""
+    """The buffer's ``state_dict`` with only its filled rows, its 0/1 maps packed 8 to a byte.
+
+    A full default-preset checkpoint shrinks from about 1.5 GB to a fifth of that; the storage
+    in memory is unchanged (allocated at its full size, maps one byte a pixel).
+    """
     state = buffer.state_dict()
     storage = state["_storage"]
     if storage.get("initialized"):
         filled = storage["_len"]
-        _map_tensors(storage["_storage"], lambda t: t[:filled].clone())
+        _map_tensors(storage["_storage"], lambda t: _pack_binary(t[:filled]))
     return state
 
 
@@ -185,6 +211,7 @@ def load_buffer_state_dict(buffer: TensorDictReplayBuffer, state: dict) -> None:
     storage = state["_storage"]
     if storage.get("initialized"):
         size = buffer.storage.max_size
+        _unpack_binary(storage["_storage"])
 
         def pad(tensor: torch.Tensor) -> torch.Tensor:
             full = torch.zeros((size, *tensor.shape[1:]), dtype=tensor.dtype)

@@ -104,3 +104,21 @@ def test_buffer_checkpoint_keeps_only_filled_rows_and_restores_exactly(filled):
     assert len(original) == len(restored)
     assert torch.equal(original[: len(original)]["x"], restored[: len(restored)]["x"])
     assert torch.equal(original[: len(original)]["next", "y"], restored[: len(restored)]["next", "y"])
+
+
+def test_buffer_checkpoint_packs_binary_maps_and_keeps_other_bytes():
+    generator = torch.Generator().manual_seed(0)
+    maps = (torch.rand(12, 3, 75, 75, generator=generator) < 0.3).to(torch.uint8)
+    counts = torch.randint(0, 255, (12, 4), generator=generator).to(torch.uint8)
+    original = make_buffer(20, 4)
+    original.extend(TensorDict({"occupancy": maps, "counts": counts, "next": {"occupancy": maps.flip(0)}},
+                               batch_size=[12]))
+    state = buffer_state_dict(original)
+    packed = state["_storage"]["_storage"]["occupancy"]
+    assert isinstance(packed, dict) and packed["packed_bits"].numel() == -(-maps.numel() // 8)
+    assert torch.equal(state["_storage"]["_storage"]["counts"], counts)
+    restored = make_buffer(20, 4)
+    load_buffer_state_dict(restored, state)
+    for key in ("occupancy", "counts", ("next", "occupancy")):
+        assert torch.equal(restored[:12][key], original[:12][key])
+        assert restored[:12][key].dtype == torch.uint8
