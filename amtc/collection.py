@@ -82,14 +82,15 @@ class CurriculumPolicy(TensorDictModuleBase):
         if "is_init" in tensordict.keys():
             inputs["is_init"] = tensordict["is_init"].index_select(0, rows).to(self.device)
         memory = self.memory.setdefault(group, {})
+        local_rows = rows.to(self.device)
         for key, value in memory.items():
-            inputs.set(key, value.index_select(0, rows))
+            inputs.set(key, value.index_select(0, local_rows))
         out = self.policies[group](inputs)
         for key in out.keys() - _POLICY_IO_KEYS - memory.keys():
             value = out.get(key)
             memory[key] = value.new_zeros((action.shape[0], *value.shape[1:]))
         for key, value in memory.items():
-            value.index_copy_(0, rows, out.get(key))
+            value.index_copy_(0, local_rows, out.get(key))
         action.index_copy_(0, rows, out["action"].to(action.device, torch.float32))
 
     def memory_state_dict(self) -> dict:
@@ -98,7 +99,7 @@ class CurriculumPolicy(TensorDictModuleBase):
                 for group, memory in self.memory.items()}
 
     def load_memory_state_dict(self, state: dict) -> None:
-        self.memory = {group: {key: value.clone() for key, value in memory.items()}
+        self.memory = {group: {key: value.to(self.device, copy=True) for key, value in memory.items()}
                        for group, memory in state.items()}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
