@@ -1,0 +1,70 @@
+"""Two hand-written students on a preset's held-out goals: what its success rates mean.
+
+- ``straight``: half throttle, wheels straight: succeeds only on goals that lie ahead.
+- ``pursuit``: throttle 0.6, steering proportional to the goal's bearing in the car's frame
+  (clipped to the steering range); a forward-only car, so goals behind it need a wide turn.
+
+Both run through :func:`amtc.train.evaluate` on the preset's evaluation sets, exactly as a
+trained student is evaluated. Run: ``python -m benchmarks.reference_policies [--config PRESET]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import torch
+from tensordict import TensorDictBase
+
+from amtc.car import ACTION_HIGH
+from amtc.config import load_config
+from amtc.evaluation import evaluate_student
+from amtc.models import car_frame_features
+from amtc.train import make_eval_sets
+
+STEER_GAIN = 2.0
+"""Steering angle (rad) per radian of goal bearing."""
+
+
+class ReferencePolicy(torch.nn.Module):
+    """Throttle ``throttle``; steer ``gain`` x the goal's bearing, clipped to the box."""
+
+    def __init__(self, throttle: float, gain: float):
+        super().__init__()
+        self.throttle, self.gain = throttle, gain
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        features = car_frame_features(tensordict["state"])
+        bearing = torch.atan2(features[..., -2], features[..., -3])
+        limit = float(ACTION_HIGH[1])
+        steer = (self.gain * bearing).clamp(-limit, limit)
+        throttle = torch.full_like(steer, self.throttle)
+        return tensordict.set("action", torch.stack([throttle, steer], dim=-1))
+
+
+POLICIES = {"straight": ReferencePolicy(0.5, 0.0), "pursuit": ReferencePolicy(0.6, STEER_GAIN)}
+
+
+def measure(preset: str | None = None) -> dict[str, dict[str, float]]:
+    """Success rate of each reference policy on each of the preset's evaluation sets."""
+    config = load_config(preset)
+    results = {}
+    for name, policy in POLICIES.items():
+        for set_name, cases in make_eval_sets(config).items():
+            result = evaluate_student(policy, cases, max_steps=config.eval.max_steps,
+                                      success_radius=config.game.success_radius)
+            results[f"{name}/{set_name}"] = {"success_rate": result.success_rate,
+                                             "final_distance": result.final_distance}
+    return results
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default=None, help="a preset name or YAML file (default: default)")
+    args = parser.parse_args()
+    print("| policy / held-out set | success rate | final distance (m) |\n|---|---|---|")
+    for name, r in measure(args.config).items():
+        print(f"| {name} | {r['success_rate']:.2f} | {r['final_distance']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
