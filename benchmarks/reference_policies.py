@@ -5,7 +5,9 @@
   (clipped to the steering range); a forward-only car, so goals behind it need a wide turn.
 
 Both run through :func:`amtc.train.evaluate` on the preset's evaluation sets, exactly as a
-trained student is evaluated. Run: ``python -m benchmarks.reference_policies [--config PRESET]``.
+trained student is evaluated. Run:
+``python -m benchmarks.reference_policies [--config PRESET] [key=value ...]`` (the overrides of
+``python -m amtc.train``, e.g. the ``eval.*`` keys a sweep's scale sets).
 """
 
 from __future__ import annotations
@@ -44,9 +46,9 @@ class ReferencePolicy(torch.nn.Module):
 POLICIES = {"straight": ReferencePolicy(0.5, 0.0), "pursuit": ReferencePolicy(0.6, STEER_GAIN)}
 
 
-def measure(preset: str | None = None) -> dict[str, dict[str, float]]:
+def measure(preset: str | None = None, overrides: list[str] = ()) -> dict[str, dict[str, float]]:
     """Success rate of each reference policy on each of the preset's evaluation sets."""
-    config = load_config(preset)
+    config = load_config(preset, overrides)
     results = {}
     for name, policy in POLICIES.items():
         for set_name, cases in make_eval_sets(config).items():
@@ -60,9 +62,10 @@ def measure(preset: str | None = None) -> dict[str, dict[str, float]]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=None, help="a preset name or YAML file (default: default)")
+    parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
     args = parser.parse_args()
     print("| policy / held-out set | success rate | final distance (m) |\n|---|---|---|")
-    for name, r in measure(args.config).items():
+    for name, r in measure(args.config, args.overrides).items():
         print(f"| {name} | {r['success_rate']:.2f} | {r['final_distance']:.2f} |")
 
 
