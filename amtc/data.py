@@ -195,7 +195,7 @@ def _unpack_binary(tree: dict) -> None:
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
     """The buffer's ``state_dict`` with only its filled rows, its 0/1 maps packed 8 to a byte.
 
-    A full default-preset checkpoint shrinks from about 1.5 GB to a fifth of that; the storage
+    A default-run checkpoint with full buffers is about 0.22 GB instead of 1.5 GB; the storage
     in memory is unchanged (allocated at its full size, maps one byte a pixel).
     """
     state = buffer.state_dict()
