@@ -161,17 +161,22 @@ def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
     return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size)
 
 
+_PACKED = "packed_bits"
+"""Key of the dict that stands in a checkpoint for a 0/1 uint8 tensor packed 8 values a byte."""
+
+
+def _is_packed(value) -> bool:
+    return isinstance(value, dict) and _PACKED in value
+
+
 def _map_tensors(tree: dict, function) -> None:
-    """Replace every tensor of a (nested) state dict in place; the dicts keep their metadata."""
+    """Replace every tensor (or packed tensor) of a nested state dict in place; the dicts keep
+    their metadata."""
     for key, value in tree.items():
-        if isinstance(value, torch.Tensor):
+        if isinstance(value, torch.Tensor) or _is_packed(value):
             tree[key] = function(value)
         elif isinstance(value, dict):
             _map_tensors(value, function)
-
-
-_PACKED = "packed_bits"
-"""Key of the dict that stands in a checkpoint for a 0/1 uint8 tensor packed 8 values a byte."""
 
 
 def _pack_binary(tensor: torch.Tensor):
@@ -182,14 +187,13 @@ def _pack_binary(tensor: torch.Tensor):
     return {_PACKED: torch.from_numpy(packed), "shape": tuple(tensor.shape)}
 
 
-def _unpack_binary(tree: dict) -> None:
-    for key, value in tree.items():
-        if isinstance(value, dict) and _PACKED in value:
-            shape = value["shape"]
-            bits = np.unpackbits(value[_PACKED].numpy(), count=int(np.prod(shape)))
-            tree[key] = torch.from_numpy(bits.reshape(shape))
-        elif isinstance(value, dict):
-            _unpack_binary(value)
+def _unpack_binary(value) -> torch.Tensor:
+    """The tensor :func:`_pack_binary` was given."""
+    if not _is_packed(value):
+        return value
+    shape = value["shape"]
+    bits = np.unpackbits(value[_PACKED].numpy(), count=int(np.prod(shape)))
+    return torch.from_numpy(bits.reshape(shape))
 
 
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
@@ -211,9 +215,9 @@ def load_buffer_state_dict(buffer: TensorDictReplayBuffer, state: dict) -> None:
     storage = state["_storage"]
     if storage.get("initialized"):
         size = buffer.storage.max_size
-        _unpack_binary(storage["_storage"])
 
-        def pad(tensor: torch.Tensor) -> torch.Tensor:
+        def pad(value) -> torch.Tensor:
+            tensor = _unpack_binary(value)
             full = torch.zeros((size, *tensor.shape[1:]), dtype=tensor.dtype)
             full[: tensor.shape[0]] = tensor
             return full

@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {error}", file=sys.stderr)
         return 2
     eval_sets = make_eval_sets(run.config)
-    results = evaluate(agents, eval_sets, run.config, device)
+    actor = agents[STUDENT_GROUP].actor
+    results = evaluate(actor, eval_sets, run.config, device)
     print(f"run {run.path}, checkpoint after episode {episode}\n")
     print("| goals | attempts | success rate | final distance (m) | steps to goal |")
     print("|---|---|---|---|---|")
@@ -62,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{result.final_distance:.2f} | {result.steps_to_goal:.1f} |")
     if args.gif:
         cases = [case for cases in eval_sets.values() for case in cases[: args.gif_attempts]]
-        path = save_attempts_gif(agents[STUDENT_GROUP].actor, cases, args.gif,
+        path = save_attempts_gif(actor, cases, args.gif,
                                  max_steps=run.config.eval.max_steps,
                                  success_radius=run.config.game.success_radius, device=device)
         print(f"\nGIF saved to {path}")

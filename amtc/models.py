@@ -186,34 +186,45 @@ def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
 
 
 class MapStateEncoder(nn.Module):
-    """Features of (vector, map): conv stack over the map, one linear layer over the vector.
+    """Features of (state, map): conv stack over the map, one linear layer over the state (with
+    the car-frame features when ``network.car_frame``) and any ``extra`` inputs after it.
 
     Accepts any leading batch dimensions (none for a single observation).
     """
 
-    def __init__(self, *, vector_dim: int, map_channels: int, network: NetworkConfig, map_size: int = MAP_SIZE):
+    def __init__(self, *, state_dim: int, map_channels: int, network: NetworkConfig, extra_dim: int = 0,
+                 map_size: int = MAP_SIZE):
         super().__init__()
-        if vector_dim <= 0 or map_channels <= 0:
-            raise ValueError(f"vector_dim and map_channels must be positive, got {vector_dim} and {map_channels}")
+        if state_dim <= 0 or map_channels <= 0 or extra_dim < 0:
+            raise ValueError(
+                f"state_dim and map_channels must be positive and extra_dim >= 0, got {state_dim}, "
+                f"{map_channels} and {extra_dim}"
+            )
         layers: list[nn.Module] = []
         in_channels = map_channels
         for channels, kernel, stride in zip(network.conv_channels, network.kernel_sizes, network.strides):
             layers += [nn.Conv2d(in_channels, channels, kernel, stride), nn.ReLU()]
             in_channels = channels
         self.conv = nn.Sequential(*layers, nn.Flatten())
+        self.car_frame = network.car_frame
+        vector_dim = state_dim + (car_frame_size(state_dim) if self.car_frame else 0) + extra_dim
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
         self.map_channels = map_channels
         self.map_size = map_size
         self.map_pool = network.map_pool
         self.out_features = in_channels * network.map_output_size(map_size) ** 2 + network.state_hidden
 
-    def forward(self, vector: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
+                extra: torch.Tensor | None = None) -> torch.Tensor:
         batch_shape = occupancy.shape[:-3]
         maps = occupancy.reshape(-1, *occupancy.shape[-3:])
         if self.map_pool > 1:
             maps = max_pool_map(maps, self.map_pool)
         maps = maps.to(torch.float32)
         map_features = self.conv(maps).reshape(*batch_shape, -1)
+        vector = car_frame_features(state) if self.car_frame else state
+        if extra is not None:
+            vector = torch.cat([vector, extra], dim=-1)
         return torch.cat([map_features, self.vector(vector)], dim=-1)
 
 
@@ -235,18 +246,14 @@ class ConvActor(nn.Module):
         action_high = torch.as_tensor(action_high, dtype=torch.float32)
         if action_low.shape != action_high.shape or action_low.ndim != 1 or not (action_low < action_high).all():
             raise ValueError(f"action bounds must be 1-d with low < high, got {action_low} and {action_high}")
-        self.car_frame = network.car_frame
-        vector_dim = state_dim + (car_frame_size(state_dim) if self.car_frame else 0)
         self.encoder = MapStateEncoder(
-            vector_dim=vector_dim, map_channels=map_channels, network=network, map_size=map_size
+            state_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size
         )
         self.head = _mlp(self.encoder.out_features, network.head_hidden, action_low.numel())
         self.register_buffer("action_low", action_low)
         self.register_buffer("action_high", action_high)
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
-        if self.car_frame:
-            state = car_frame_features(state)
         squashed = torch.tanh(self.head(self.encoder(state, occupancy)))
         return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
 
@@ -264,17 +271,14 @@ class ConvCritic(nn.Module):
         map_size: int = MAP_SIZE,
     ):
         super().__init__()
-        self.car_frame = network.car_frame
-        vector_dim = state_dim + action_dim + (car_frame_size(state_dim) if self.car_frame else 0)
         self.encoder = MapStateEncoder(
-            vector_dim=vector_dim, map_channels=map_channels, network=network, map_size=map_size
+            state_dim=state_dim, map_channels=map_channels, network=network, extra_dim=action_dim,
+            map_size=map_size,
         )
         self.head = _mlp(self.encoder.out_features, network.head_hidden, 1)
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        if self.car_frame:
-            state = car_frame_features(state)
-        return self.head(self.encoder(torch.cat([state, action], dim=-1), occupancy))
+        return self.head(self.encoder(state, occupancy, action))
 
 
 def make_actor(

@@ -199,8 +199,8 @@ def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, 
     return losses
 
 
-def evaluate(agents: dict[str, TD3Agent], eval_sets: dict, config: Config, device) -> dict[str, EvalResult]:
-    actor = agents[STUDENT_GROUP].actor
+def evaluate(actor, eval_sets: dict, config: Config, device) -> dict[str, EvalResult]:
+    """The student ``actor`` (no exploration noise) on each held-out set, as the run configures."""
     return {
         name: evaluate_student(actor, cases, max_steps=config.eval.max_steps,
                                success_radius=config.game.success_radius,
@@ -429,7 +429,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
             if state.episodes >= state.next_eval or finished:
                 every = config.eval.every_episodes
                 state.next_eval = (state.episodes // every + 1) * every
-                results = evaluate(agents, eval_sets, config, device)
+                results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device)
                 state.last_success = results["train"].success_rate
                 row = state.metrics_row(results)
                 run.metrics.append(row)

@@ -19,9 +19,8 @@ from tensordict import TensorDictBase
 
 from amtc.car import ACTION_HIGH
 from amtc.config import load_config
-from amtc.evaluation import evaluate_student
 from amtc.models import car_frame_features
-from amtc.train import make_eval_sets
+from amtc.train import evaluate, make_eval_sets
 
 STEER_GAIN = 2.0
 """Steering angle (rad) per radian of goal bearing."""
@@ -49,11 +48,10 @@ POLICIES = {"straight": ReferencePolicy(0.5, 0.0), "pursuit": ReferencePolicy(0.
 def measure(preset: str | None = None, overrides: list[str] = ()) -> dict[str, dict[str, float]]:
     """Success rate of each reference policy on each of the preset's evaluation sets."""
     config = load_config(preset, overrides)
+    eval_sets = make_eval_sets(config)
     results = {}
     for name, policy in POLICIES.items():
-        for set_name, cases in make_eval_sets(config).items():
-            result = evaluate_student(policy, cases, max_steps=config.eval.max_steps,
-                                      success_radius=config.game.success_radius)
+        for set_name, result in evaluate(policy, eval_sets, config, "cpu").items():
             results[f"{name}/{set_name}"] = {"success_rate": result.success_rate,
                                              "final_distance": result.final_distance}
     return results

@@ -4,12 +4,12 @@ from benchmarks.goal_spread import SETTINGS, spread
 def test_correlated_exploration_spreads_the_teachers_goals_wider_than_iid_noise():
     paper = SETTINGS["i.i.d. Gaussian, std 0.1 (paper)"]
     default = SETTINGS["Ornstein-Uhlenbeck, rho 0.9, std 0.5 (default)"]
-    iid = spread(paper, trials=25, steps=60, batch=25)
-    ou = spread(default, trials=25, steps=60, batch=25)
+    iid = spread(paper, trials=25, steps=60, num_envs=25)
+    ou = spread(default, trials=25, steps=60, num_envs=25)
     assert iid["bearing_p90"] < 25 < ou["bearing_p90"]
     assert 1.0 < iid["distance"] < 4.0 and 1.0 < ou["distance"] < 4.0
 
 
 def test_same_seed_same_spread():
     noise = SETTINGS[next(iter(SETTINGS))]
-    assert spread(noise, trials=5, steps=10, batch=5) == spread(noise, trials=5, steps=10, batch=5)
+    assert spread(noise, trials=5, steps=10, num_envs=5) == spread(noise, trials=5, steps=10, num_envs=5)

@@ -112,7 +112,7 @@ def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
                                    "network.strides=[2,2]", "eval.max_goal_distance=4.5"])
     agents = make_agents(config, torch.device("cpu"))
     for agent in agents.values():
-        assert agent.actor.module.car_frame
+        assert agent.actor.module.encoder.car_frame
         assert agent.actor.module.encoder.map_pool == 3
     for cases in make_eval_sets(config).values():
         assert all(2.0 <= case.distance <= 4.5 for case in cases)
