@@ -190,16 +190,23 @@ class CollectorConfig(_Section):
     per step). The first ``warmup_episodes`` episodes, counted over all games, use uniform random
     actions for every agent and count toward ``episodes``; the default, one lock-step round of
     8 games, gives each teacher of every paper run more than a 512-transition batch. An agent is
-    not updated while its buffer holds fewer than ``td3.batch_size`` transitions."""
+    not updated while its buffer holds fewer than ``td3.batch_size`` transitions.
+    ``processes`` splits the games over that many processes (this one and ``processes - 1``
+    children, :mod:`amtc.game_shards`), so their physics runs on several cores; the results are
+    the same for any value. Worth it with many games and a core to spare
+    (``benchmarks/collection_speed.py``)."""
 
     SECTION: ClassVar[str] = "collector"
 
     num_envs: int = 8
     warmup_episodes: int = 8
+    processes: int = 1
 
     def _validate(self) -> None:
-        self._positive("num_envs")
+        self._positive("num_envs", "processes")
         self._non_negative("warmup_episodes")
+        self._require("processes", self.processes <= self.num_envs,
+                      f"at most collector.num_envs ({self.num_envs})")
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,14 @@ view always is).
 
 With ``curriculum="none"`` the games are :class:`amtc.goal_env.GoalReachingEnv` s played
 ``n_trials`` goals per episode (the no-curriculum baseline): every row is a student row.
+
+The games, and how one turn of a game becomes a row, live in :mod:`amtc.game_shards`; with
+``processes`` > 1 some of them are stepped in child processes, with the same rows.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -44,59 +48,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from amtc import teacher_student_v0
 from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.goal_env import GoalReachingEnv
+from amtc.game_shards import (
+    NEXT_TRIAL, VIEW_SHAPES, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory,
+    slice_views, view_arrays, view_bytes,
+)
 from amtc.raster import MAP_PIXELS
-
-_STUDENT = teacher_student_v0.STUDENT
-
-
-class _GoalGame:
-    """The no-curriculum game: ``n_trials`` random goals of the single-agent env per episode."""
-
-    def __init__(self, n_trials: int, **kwargs: Any):
-        self.env = GoalReachingEnv(**kwargs)
-        self.n_trials = n_trials
-        self.teachers: list[str] = []
-        self.trial = 0
-
-    def reset(self, seed: int | None = None) -> None:
-        self.trial = 0
-        self.observation, _ = self.env.reset(seed=seed)
-
-    def next_trial(self) -> None:
-        """A new goal (and start) from the env's generator: the next trial of the episode."""
-        self.observation, _ = self.env.reset()
-
-    def step(self, action: np.ndarray) -> dict[str, Any]:
-        """One step; after the last step of a trial, ``observation`` is where it ended."""
-        self.observation, reward, terminated, truncated, info = self.env.step(action)
-        if terminated or truncated:
-            self.trial += 1
-        return {"trial_done": terminated or truncated, "success": terminated,
-                "student_reward": float(reward), "distance": info["distance"]}
-
-    @property
-    def episode_over(self) -> bool:
-        return self.trial >= self.n_trials
-
-    @property
-    def phase_step(self) -> int:
-        """Steps taken in the current trial (every step is the student's)."""
-        return self.env.world.steps
-
-    def state_dict(self) -> dict:
-        return {"env": self.env.state_dict(), "trial": self.trial, "observation": self.observation}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.env.load_state_dict(state["env"])
-        self.trial = state["trial"]
-        self.observation = state["observation"]
-
-    def close(self) -> None:
-        self.env.close()
-
 
 def _spec(num_games: int, device) -> Composite:
     maps = lambda channels: Bounded(  # noqa: E731
@@ -105,15 +62,13 @@ def _spec(num_games: int, device) -> Composite:
     flag = lambda: Unbounded(shape=(num_games, 1), dtype=torch.bool, device=device)  # noqa: E731
     number = lambda: Unbounded(shape=(num_games, 1), dtype=torch.float32, device=device)  # noqa: E731
     index = lambda: Unbounded(shape=(num_games,), dtype=torch.int64, device=device)  # noqa: E731
+    views = {
+        group: Composite(state=Unbounded(shape=(num_games, size), device=device), occupancy=maps(channels),
+                         shape=(num_games,))
+        for group, (size, channels) in VIEW_SHAPES.items()
+    }
     return Composite(
-        teacher=Composite(
-            state=Unbounded(shape=(num_games, 7), device=device), occupancy=maps(2),
-            shape=(num_games,),
-        ),
-        student=Composite(
-            state=Unbounded(shape=(num_games, 9), device=device), occupancy=maps(3),
-            shape=(num_games,),
-        ),
+        **views,
         phase=index(), teacher_index=index(), trial=index(), is_init=flag(),
         trial_done=flag(), success=flag(), episode_done=flag(),
         student_reward=number(), teacher_reward=number(), final_distance=number(),
@@ -122,28 +77,44 @@ def _spec(num_games: int, device) -> Composite:
 
 
 class TeacherStudentBatchEnv(EnvBase):
-    """``num_games`` teacher-student games as one TorchRL env of batch size ``[num_games]``."""
+    """``num_games`` teacher-student games as one TorchRL env of batch size ``[num_games]``.
+
+    With ``processes`` > 1 the games are split into that many contiguous shards; the first is
+    stepped here and each other one in a child process (:mod:`amtc.game_shards`), so the physics
+    of the shards runs on several cores at once. The rows are the same for any ``processes``.
+    """
 
     def __init__(self, num_games: int, curriculum: str = "teachers", seed: int = 0,
-                 device: str | torch.device = "cpu", **game_kwargs: Any):
+                 device: str | torch.device = "cpu", processes: int = 1, **game_kwargs: Any):
         if num_games < 1:
             raise ValueError(f"num_games must be >= 1, got {num_games}")
         if curriculum not in ("teachers", "random", "none"):
             raise ValueError(f"curriculum must be teachers, random or none, got {curriculum!r}")
+        if isinstance(processes, bool) or not isinstance(processes, int) or not 1 <= processes <= num_games:
+            raise ValueError(f"processes must be an int in [1, num_games = {num_games}], got {processes!r}")
         super().__init__(batch_size=torch.Size([num_games]), device=device)
         self.curriculum = curriculum
+        sizes = [len(part) for part in np.array_split(np.arange(num_games), processes)]
+        self._bounds = np.cumsum([0, *sizes]).tolist()
+        self._shards: list[GameShard | GameShardProcess] = []
+        memory, memory_fd = shared_memory(view_bytes(num_games)) if processes > 1 else (None, None)
+        self._views = view_arrays(num_games, memory)
+        try:
+            self._shards.append(GameShard(sizes[0], curriculum, game_kwargs,
+                                          slice_views(self._views, 0, sizes[0])))
+            for start, size in zip(self._bounds[1:], sizes[1:]):
+                self._shards.append(GameShardProcess(size, curriculum, game_kwargs, num_games=num_games,
+                                                     start=start, memory_fd=memory_fd))
+        except BaseException:
+            self._close_shards()
+            raise
+        finally:
+            if memory_fd is not None:
+                os.close(memory_fd)
         if curriculum == "none":
-            n_trials = game_kwargs.pop("n_teachers", 1) * game_kwargs.pop("goals_per_teacher", 4)
-            game_kwargs.pop("teacher_steps", None)
-            game_kwargs.pop("goal_offset", None)
-            for key in ("teacher_success_reward", "teacher_failure_reward"):
-                game_kwargs.pop(key, None)
-            rename = {"student_steps": "max_steps", "student_success_reward": "success_reward",
-                      "student_failure_reward": "failure_reward"}
-            kwargs = {rename.get(k, k): v for k, v in game_kwargs.items()}
-            self.games = [_GoalGame(n_trials, **kwargs) for _ in range(num_games)]
+            self.n_teachers, self._n_trials = 1, no_curriculum_kwargs(game_kwargs)[0]
         else:
-            self.games = [teacher_student_v0.raw_env(**game_kwargs) for _ in range(num_games)]
+            self.n_teachers = self._shards[0].games[0].n_teachers
         self._seed = seed
         self._resets = 0
         self._restored = False
@@ -156,92 +127,68 @@ class TeacherStudentBatchEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(num_games, 1), device=device)
         self._rows: list[dict[str, Any]] = [{} for _ in range(num_games)]
 
-    # Game access ----------------------------------------------------------------------------
+    @property
+    def processes(self) -> int:
+        return len(self._shards)
 
-    def _observe(self, index: int, phases: set[int]) -> dict[str, Any]:
-        """The row of one game as it stands now (outcome fields neutral).
+    def _call(self, method: str, per_shard: list[tuple] | None = None) -> list[Any]:
+        """``method`` on every shard (``per_shard[i]``: shard i's arguments), results in order.
 
-        Only the views of ``phases`` (0 teacher, 1 student) are observed; the other is ``None``
-        (zeros in the batch): observing both every turn cost about 25 us a turn, for maps that
-        nothing reads.
+        The child processes are sent theirs first, so they run while this process runs the
+        first shard. Every answer is collected before the first error is raised, so no stale
+        answer is left in a pipe for the next call.
         """
-        game = self.games[index]
-        if self.curriculum == "none":
-            student = game.observation
-            teacher = None
-            phase, teacher_index = 1, 0
-        else:
-            phase, teacher_index = game.phase, game.teacher_index
-            teacher = game.observe(game.teachers[teacher_index]) if 0 in phases else None
-            student = game.observe(_STUDENT) if 1 in phases else None
-        return {
-            "teacher": teacher, "student": student, "phase": phase,
-            "teacher_index": teacher_index, "trial": game.trial, "is_init": game.phase_step == 0,
-            "trial_done": False, "success": False, "episode_done": False, "student_reward": 0.0,
-            "teacher_reward": 0.0, "final_distance": 0.0,
-        }
+        per_shard = per_shard or [()] * len(self._shards)
+        sent, first_error = [], None
+        for index in reversed(range(len(self._shards))):
+            try:
+                self._shards[index].send(method, *per_shard[index])
+                sent.append(index)
+            except Exception as error:  # noqa: BLE001 - raised below, once the others have answered
+                first_error = first_error or error
+        results: list[Any] = [None] * len(self._shards)
+        for index in sorted(sent):
+            try:
+                results[index] = self._shards[index].receive()
+            except Exception as error:  # noqa: BLE001 - raised below, once the others have answered
+                first_error = first_error or error
+        if first_error is not None:
+            raise first_error
+        return results
 
-    def _reset_game(self, index: int) -> None:
-        game = self.games[index]
-        if self.curriculum == "none" and 0 < game.trial < game.n_trials:
-            game.next_trial()
-        else:
-            game.reset(seed=self._seed + 1_000_003 * index + self._resets)
-            self._resets += 1
-        self._rows[index] = self._observe(index, {1 if self.curriculum == "none" else game.phase})
+    def _split(self, values: list) -> list[tuple]:
+        return [(values[start:stop],) for start, stop in zip(self._bounds, self._bounds[1:])]
 
-    def _step_game(self, index: int, action: np.ndarray) -> tuple[dict[str, Any], bool]:
-        """The game's row after one turn, and whether the TorchRL episode ends (a reset is due).
-
-        In the no-curriculum games every trial is a TorchRL episode of its own, so the reset
-        brings the next goal while ``next`` keeps where the attempt ended.
-        """
-        game = self.games[index]
-        if self.curriculum == "none":
-            outcome = game.step(action)
-            row = self._observe(index, {1})
-            row.update(trial_done=outcome["trial_done"], success=outcome["success"],
-                       student_reward=outcome["student_reward"], final_distance=outcome["distance"],
-                       episode_done=game.episode_over)
-            return row, outcome["trial_done"]
-        acted = game.phase
-        teacher = game.teachers[game.teacher_index]
-        game.step(action)
-        info = game.infos[_STUDENT] if game.agents else {}
-        row = self._observe(index, {acted, game.phase})
-        if info.get("trial_done", False):
-            row.update(
-                trial_done=True, success=info["success"],
-                student_reward=float(game.rewards[_STUDENT]),
-                teacher_reward=float(game.rewards[teacher]),
-                final_distance=info["distance"],
-            )
-        episode_over = all(game.terminations.values())
-        row["episode_done"] = episode_over
-        return row, episode_over
+    def _reset_request(self, index: int) -> int | str:
+        """A new seed for game ``index``, or the next goal of a no-curriculum episode."""
+        trial = self._rows[index].get("trial", 0)
+        if self.curriculum == "none" and 0 < trial < self._n_trials:
+            return NEXT_TRIAL
+        seed = self._seed + 1_000_003 * index + self._resets
+        self._resets += 1
+        return seed
 
     # TorchRL --------------------------------------------------------------------------------
 
     def _stack(self, done: list[bool] | None = None) -> TensorDict:
         """The rows as one TensorDict, with ``reward`` / ``done`` / ``terminated`` from ``done``.
 
-        Each column is filled into one new array (a view that is ``None`` stays zeros), with
-        no per-row tensors, and the TensorDict is built once, on the env's device (a nested
-        build or a ``.to`` pass costs several times more). The arrays are new each step: the
-        collector keeps every step's tensors until it stacks the batch.
+        Each view is a copy of the shards' view arrays, zeroed where the row did not observe it,
+        and the TensorDict is built once, on the env's device (a nested build or a ``.to`` pass
+        costs several times more). The arrays are new each step: the collector keeps every
+        step's tensors until it stacks the batch.
         """
         rows = self._rows
         n = len(rows)
         views = {}
-        for group, size, channels in (("teacher", 7, 2), ("student", 9, 3)):
-            state = np.zeros((n, size), np.float32)
-            occupancy = np.zeros((n, channels, MAP_PIXELS, MAP_PIXELS), np.uint8)
-            for i, row in enumerate(rows):
-                view = row[group]
-                if view is not None:
-                    state[i] = view["state"]
-                    occupancy[i] = view["occupancy"]
-            views[group] = {"state": torch.from_numpy(state), "occupancy": torch.from_numpy(occupancy)}
+        for group, arrays in self._views.items():
+            unobserved = [i for i, row in enumerate(rows) if not row[group]]
+            view = {}
+            for key, array in arrays.items():
+                copy = array.copy()
+                copy[unobserved] = 0
+                view[key] = torch.from_numpy(copy)
+            views[group] = view
         index = torch.tensor([(r["phase"], r["teacher_index"], r["trial"]) for r in rows],
                              dtype=torch.int64)
         flags = torch.tensor([(r["trial_done"], r["success"], r["episode_done"], r["is_init"])
@@ -271,34 +218,53 @@ class TeacherStudentBatchEnv(EnvBase):
             mask = tensordict["_reset"].reshape(-1).tolist()
         if mask is None and self._restored:
             self._restored = False
-            mask = [False] * len(self.games)
-        for index in range(len(self.games)):
-            if mask is None or mask[index]:
-                self._reset_game(index)
+            mask = [False] * len(self._rows)
+        requests = [self._reset_request(index) if mask is None or mask[index] else None
+                    for index in range(len(self._rows))]
+        rows = [row for shard_rows in self._call("reset", self._split(requests)) for row in shard_rows]
+        for index, row in enumerate(rows):
+            if row is not None:
+                self._rows[index] = row
         return self._stack()
 
     def _step(self, tensordict: TensorDictBase) -> TensorDict:
         actions = tensordict["action"].detach().cpu().numpy()
-        done = []
-        for index in range(len(self.games)):
-            row, episode_over = self._step_game(index, actions[index])
-            self._rows[index] = row
-            done.append(episode_over)
+        rows, done = [], []
+        for shard_rows, shard_done in self._call("step", self._split(actions)):
+            rows += shard_rows
+            done += shard_done
+        self._rows = rows
         return self._stack(done)
 
     def state_dict(self) -> dict:
         """Every game mid-episode and the rows they last produced, for an exact resume."""
-        return {"games": [game.state_dict() for game in self.games], "rows": self._rows,
-                "seed": self._seed, "resets": self._resets}
+        games = [state for shard_states in self._call("state_dict") for state in shard_states]
+        rows = []
+        for index, row in enumerate(self._rows):
+            rows.append(dict(row))
+            for group, arrays in self._views.items():
+                if row.get(group):
+                    rows[-1][group] = {key: array[index].copy() for key, array in arrays.items()}
+                else:
+                    rows[-1][group] = None
+        return {"games": games, "rows": rows, "seed": self._seed, "resets": self._resets}
 
     def load_state_dict(self, state: dict) -> None:
         """Continue from :meth:`state_dict`: the next full reset hands back the saved rows
         instead of starting new episodes, so a new collector picks up where the old one was."""
-        if len(state["games"]) != len(self.games):
-            raise ValueError(f"saved env has {len(state['games'])} games, this one {len(self.games)}")
-        for game, saved in zip(self.games, state["games"]):
-            game.load_state_dict(saved)
-        self._rows = state["rows"]
+        if len(state["games"]) != len(self._rows):
+            raise ValueError(f"saved env has {len(state['games'])} games, this one {len(self._rows)}")
+        self._call("load_state_dict", self._split(state["games"]))
+        self._rows = []
+        for index, saved in enumerate(state["rows"]):
+            row = dict(saved)
+            for group, arrays in self._views.items():
+                view = saved.get(group)
+                row[group] = view is not None
+                if view is not None:
+                    for key, array in arrays.items():
+                        array[index] = view[key]
+            self._rows.append(row)
         self._seed, self._resets = state["seed"], state["resets"]
         self._restored = True
 
@@ -306,7 +272,11 @@ class TeacherStudentBatchEnv(EnvBase):
         self._seed = 0 if seed is None else int(seed)
         self._resets = 0
 
+    def _close_shards(self) -> None:
+        for shard in self._shards:
+            shard.close()
+        self._shards = []
+
     def close(self, *, raise_if_closed: bool = True) -> None:
-        for game in self.games:
-            game.close()
+        self._close_shards()
         super().close(raise_if_closed=raise_if_closed)

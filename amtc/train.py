@@ -104,7 +104,7 @@ def game_kwargs(config: Config) -> dict:
 def make_env(config: Config) -> TeacherStudentBatchEnv:
     return TeacherStudentBatchEnv(
         config.collector.num_envs, curriculum=config.game.curriculum, seed=config.seed,
-        **game_kwargs(config),
+        processes=config.collector.processes, **game_kwargs(config),
     )
 
 

@@ -1,21 +1,26 @@
 """Env steps per second during collection, against the random-action game, in one run.
 
-(1) the raw AEC game under uniform random actions (one game, the acting agent observed each
-turn); (2) TorchRL's generic ``PettingZooWrapper`` over one game with a ``Collector`` and a random
-policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over ``num_envs`` games with a
-``Collector`` and the default preset's exploration policies (light networks with car-frame
-features, Ornstein-Uhlenbeck noise), for each ``--num-envs``;
-(4) the same at the largest ``num_envs`` with uniform random actions instead of the networks,
-which separates the networks' cost from the adapter's and the collector's. Goal: (3) >= 50% of
-(1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32 64]``. torch runs on one
-thread, as in training.
+(1) the raw AEC game under uniform random actions (one game in this process, the acting agent
+observed each turn); (1b) two such games at once, one per process, their rates summed: what the
+machine's cores give the bare game; (2) TorchRL's generic ``PettingZooWrapper`` over one game
+with a ``Collector`` and a random policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over
+``num_envs`` games with a ``Collector`` and the default preset's exploration policies (light
+networks with car-frame features, Ornstein-Uhlenbeck noise), for each ``--num-envs`` and each
+``--processes`` (the games split over that many processes, ``collector.processes``); (4) the
+same at the largest ``num_envs`` in one process with uniform random actions instead of the
+networks, which separates the networks' cost from the adapter's and the collector's. Goal: (3)
+>= 50% of (1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32 64] [--processes 1 2]``.
+torch runs on one thread, as in training.
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -45,6 +50,35 @@ def _game(turns: int, seed: int) -> float:
     return rate
 
 
+_PAIR_CHILD = (
+    "import sys\n"
+    "from benchmarks.collection_speed import _game\n"
+    "print('ready', flush=True)\n"
+    "sys.stdin.readline()\n"
+    "print(_game(int(sys.argv[1]), int(sys.argv[2])), flush=True)\n"
+)
+
+
+def _game_pair(turns: int, seed: int) -> float:
+    """(1b): two raw games at once in two processes, started together; their rates summed."""
+    repo = Path(__file__).resolve().parent.parent
+    children = [subprocess.Popen([sys.executable, "-c", _PAIR_CHILD, str(turns), str(seed + k)], cwd=repo,
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+                for k in range(2)]
+    for child in children:
+        assert child.stdout.readline().strip() == "ready"
+    for child in children:
+        child.stdin.write("go\n")
+        child.stdin.flush()
+    rates = []
+    for child in children:
+        output, _ = child.communicate(timeout=600)
+        if child.returncode != 0:
+            raise RuntimeError(f"the paired game process failed with exit code {child.returncode}")
+        rates.append(float(output.strip().splitlines()[-1]))
+    return sum(rates)
+
+
 def _collect(collector, batches: int) -> float:
     iterator = iter(collector)
     next(iterator)
@@ -65,27 +99,37 @@ def _wrapper(batches: int, seed: int) -> float:
     return _collect(collector, batches)
 
 
-def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True) -> float:
-    config = load_config(None, [f"collector.num_envs={num_envs}", "game.layout=random",
-                                "game.teacher_steps=250", "game.student_steps=375", f"seed={seed}"])
+def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True, processes: int = 1) -> float:
+    config = load_config(None, [f"collector.num_envs={num_envs}", f"collector.processes={processes}",
+                                "game.layout=random", "game.teacher_steps=250", "game.student_steps=375",
+                                f"seed={seed}"])
     torch.manual_seed(seed)
     agents = make_agents(config, torch.device("cpu"))
     env = make_env(config)
     policy = CurriculumPolicy(make_policies(config, agents, explore=explore), config.game.n_teachers)
-    return _collect(make_collector(env, policy, frames_per_batch=num_envs * 32), batches)
+    rate = _collect(make_collector(env, policy, frames_per_batch=num_envs * 32), batches)
+    env.close()
+    return rate
+
+
+def adapter_key(num_envs: int, processes: int) -> str:
+    return f"adapter_{num_envs}_{processes}"
 
 
 def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
-            num_envs: tuple[int, ...] = (8, 32, 64)) -> dict[str, float]:
+            num_envs: tuple[int, ...] = (8, 32, 64), processes: tuple[int, ...] = (1, 2)) -> dict[str, float]:
+    """Medians over ``repeats`` of every rate; the repeats interleave all settings."""
     torch.set_num_threads(1)
     widest = max(num_envs)
-    rates: dict[str, list[float]] = {"game": [], "wrapper": [], "uniform": []}
-    rates |= {f"adapter_{n}": [] for n in num_envs}
+    settings = [(n, p) for n in num_envs for p in processes if p <= n]
+    rates: dict[str, list[float]] = {"game": [], "game_pair": [], "wrapper": [], "uniform": []}
+    rates |= {adapter_key(n, p): [] for n, p in settings}
     for repeat in range(repeats):
         rates["game"].append(_game(turns, repeat))
+        rates["game_pair"].append(_game_pair(2 * turns, repeat))
         rates["wrapper"].append(_wrapper(batches, repeat))
-        for n in num_envs:
-            rates[f"adapter_{n}"].append(_adapter(batches, repeat, n))
+        for n, p in settings:
+            rates[adapter_key(n, p)].append(_adapter(batches, repeat, n, processes=p))
         rates["uniform"].append(_adapter(batches, repeat, widest, explore=False))
     return {name: statistics.median(values) for name, values in rates.items()}
 
@@ -94,15 +138,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--num-envs", type=int, nargs="+", default=[8, 32, 64])
+    parser.add_argument("--processes", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args()
-    r = measure(args.repeats, num_envs=tuple(args.num_envs))
+    r = measure(args.repeats, num_envs=tuple(args.num_envs), processes=tuple(args.processes))
     game, widest = r["game"], max(args.num_envs)
     print(f"| collection | env steps/s (median of {args.repeats}) | / (1) |\n|---|---|---|")
     rows = [("(1) raw game, random actions", game),
+            ("(1b) two raw games at once, one per process (summed)", r["game_pair"]),
             ("(2) PettingZooWrapper + Collector, random policy", r["wrapper"])]
-    rows += [(f"(3) lean adapter ({n} games) + Collector, exploration policies", r[f"adapter_{n}"])
-             for n in args.num_envs]
-    rows += [(f"(4) lean adapter ({widest} games) + Collector, uniform random actions", r["uniform"])]
+    rows += [(f"(3) lean adapter ({n} games, {p} process{'es' if p > 1 else ''}) + Collector, "
+              "exploration policies", r[adapter_key(n, p)])
+             for n in args.num_envs for p in args.processes if p <= n]
+    rows += [(f"(4) lean adapter ({widest} games, 1 process) + Collector, uniform random actions", r["uniform"])]
     for name, rate in rows:
         print(f"| {name} | {rate:.0f} | {rate / game:.2f} |")
     print("\nGoal: (3) / (1) >= 0.50.")

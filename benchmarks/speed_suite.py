@@ -1,11 +1,11 @@
-"""All speed benchmarks in one process, one after another, written to one Markdown file.
+"""All speed benchmarks in one run, one after another, written to one Markdown file.
 
     python -m benchmarks.speed_suite                          # benchmarks/results/speed.md, a few minutes
     python -m benchmarks.speed_suite --quick --out /tmp/speed.md   # a short check that it all runs
 
 Runs ``measure()`` of ``benchmarks/world_speed.py`` (physics, analytic maps, camera maps),
-``game_speed.py`` (the AEC game over the bare world), ``collection_speed.py`` (raw game, TorchRL's
-generic wrapper, the lean adapter) and ``update_speed.py`` (one TD3 update, TorchRL against plain
+``game_speed.py`` (the AEC game over the bare world), ``collection_speed.py`` (raw game, two raw
+games in two processes, TorchRL's generic wrapper, the lean adapter in one and two processes) and ``update_speed.py`` (one TD3 update, TorchRL against plain
 PyTorch, paper and light networks), and writes their medians, the ratios and the goals of the
 earlier issues with the date and the machine. torch runs on one thread, as in training.
 ``--quick`` uses tiny sizes: its figures are noisy and only show that the suite runs.
@@ -33,14 +33,14 @@ PROFILES = {
     "full": {
         "world": dict(repeats=5, steps=2000),
         "game": dict(repeats=5, steps=3000),
-        "collection": dict(repeats=3),
-        "update": [dict(network="paper", batch_size=512, repeats=3, updates=2),
+        "collection": dict(repeats=5, num_envs=(8, 32, 64, 96), processes=(1, 2)),
+        "update": [dict(network="paper", batch_size=512, repeats=5, updates=2),
                    dict(network="light", batch_size=128, repeats=5, updates=4)],
     },
     "quick": {
         "world": dict(repeats=1, steps=200),
         "game": dict(repeats=1, steps=300),
-        "collection": dict(repeats=1, turns=300, batches=1, num_envs=(2,)),
+        "collection": dict(repeats=1, turns=300, batches=1, num_envs=(2,), processes=(1, 2)),
         "update": [dict(network="light", batch_size=16, repeats=1, updates=2)],
     },
 }
@@ -92,35 +92,50 @@ def _ratio_line(label: str, value, spec: str, goal: str, ok) -> str:
     return f"- {label} = {_num(value, spec)} (goal {goal}: {_goal(value, ok)})"
 
 
-def _adapter_sizes(collection: dict) -> list[int]:
-    return sorted(int(key.split("_")[1]) for key in collection if key.startswith("adapter_"))
+def _adapter_settings(collection: dict) -> list[tuple[int, int]]:
+    """(games, processes) of every lean-adapter run with the networks."""
+    return sorted(tuple(int(part) for part in key.split("_")[1:]) for key in collection
+                  if key.startswith("adapter_"))
 
 
-def _over_game(collection: dict, key: str):
-    game, value = collection.get("game"), collection.get(key)
-    return value / game if game and value is not None else None
+def _over(collection: dict, key: str, baseline: str = "game"):
+    base, value = collection.get(baseline), collection.get(key)
+    return value / base if base and value is not None else None
 
 
 def _collection_rows(collection: dict) -> list[str]:
-    """Rows (2)-(4) of the collection table: the generic wrapper and the lean adapter."""
-    rows = [("(2) TorchRL `PettingZooWrapper` + `Collector`, random policy", "wrapper")]
-    rows += [(f"(3) lean adapter ({n} games) + `Collector`, exploration policies", f"adapter_{n}")
-             for n in _adapter_sizes(collection)]
-    widest = max(_adapter_sizes(collection), default=None)
-    rows.append((f"(4) lean adapter ({widest} games) + `Collector`, uniform random actions", "uniform"))
-    return [f"| {label} | {_num(collection.get(key))} | {_num(_over_game(collection, key), '.2f')} |"
+    """Rows (1b)-(4) of the collection table: the paired game, the generic wrapper and the lean adapter."""
+    rows = [("(1b) two raw games at once, one per process (rates summed)", "game_pair"),
+            ("(2) TorchRL `PettingZooWrapper` + `Collector`, random policy", "wrapper")]
+    rows += [(f"(3) lean adapter ({n} games, {p} process{'es' if p > 1 else ''}) + `Collector`, "
+              "exploration policies", collection_speed.adapter_key(n, p))
+             for n, p in _adapter_settings(collection)]
+    widest = max((n for n, _ in _adapter_settings(collection)), default=None)
+    rows.append((f"(4) lean adapter ({widest} games, 1 process) + `Collector`, uniform random actions", "uniform"))
+    return [f"| {label} | {_num(collection.get(key))} | {_num(_over(collection, key), '.2f')} |"
             for label, key in rows]
 
 
 def _collection_goal(collection: dict) -> list[str]:
-    """The goal line: the best adapter setting with the networks against the raw game."""
-    sizes = _adapter_sizes(collection)
-    if not sizes:
+    """The goal lines: the best adapter setting with the networks against the raw game, in one
+    process and in several (the latter also against the paired game, what two cores give)."""
+    settings = _adapter_settings(collection)
+    if not settings:
         return [_ratio_line("(3) / (1)", None, ".2f", ">= 0.50", None)]
-    best = max(sizes, key=lambda n: _over_game(collection, f"adapter_{n}") or 0.0)
-    ratio = _over_game(collection, f"adapter_{best}")
-    return [_ratio_line(f"(3) / (1), {best} games", ratio, ".2f", ">= 0.50",
-                        ratio is not None and ratio >= 0.50)]
+    lines = []
+    for label, group in (("1 process", [s for s in settings if s[1] == 1]),
+                         ("several processes", [s for s in settings if s[1] > 1])):
+        if not group:
+            continue
+        best = max(group, key=lambda s: _over(collection, collection_speed.adapter_key(*s)) or 0.0)
+        key = collection_speed.adapter_key(*best)
+        ratio = _over(collection, key)
+        line = _ratio_line(f"(3) / (1), {best[0]} games, {best[1]} process{'es' if best[1] > 1 else ''}",
+                           ratio, ".2f", ">= 0.50", ratio is not None and ratio >= 0.50)
+        if best[1] > 1:
+            line += f"; against (1b), two cores' worth of the bare game: {_num(_over(collection, key, 'game_pair'), '.2f')}"
+        lines.append(line)
+    return lines
 
 
 def render_markdown(results: dict, machine: dict, *, profile: str, command: str, date: str) -> str:
@@ -134,7 +149,8 @@ def render_markdown(results: dict, machine: dict, *, profile: str, command: str,
         + (", tiny sizes: noisy figures" if profile == "quick" else "") + ").",
         f"- Machine: {machine['cores']} cores ({machine['processor'] or 'unknown CPU'}), {machine['platform']}, "
         f"Python {machine['python']}, torch {machine['torch']} on {machine['torch_threads']} thread(s).",
-        "- Each benchmark ran in this one process, one after another; rates are medians over repeats.",
+        "- Each benchmark ran from this process, one after another (the paired game and the games of a "
+        "multi-process collection in child processes); rates are medians over repeats.",
         "",
         f"## World (`python -m benchmarks.world_speed`, {results['seconds']['world']:.1f} s)",
         "",

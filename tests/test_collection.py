@@ -28,7 +28,7 @@ def uniform_collector(num_games=3, batch_turns=8, seed=0, **game):
     torch.manual_seed(seed)
     env = TeacherStudentBatchEnv(num_games, seed=seed, **(GAME | game))
     uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
-    n_teachers = env.games[0].n_teachers if env.curriculum != "none" else 1
+    n_teachers = env.n_teachers
     policies = {f"teacher_{k}": uniform for k in range(n_teachers)} | {"student": uniform}
     policy = CurriculumPolicy(policies, n_teachers)
     return make_collector(env, policy, frames_per_batch=num_games * batch_turns), env

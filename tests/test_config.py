@@ -125,6 +125,8 @@ def test_overrides_win_over_the_preset_and_keep_its_other_keys():
         ("episodes=0", "episodes"),
         ("game.n_teachers=null", "game.n_teachers"),
         ("td3.buffer_size=8", "td3.buffer_size"),
+        ("collector.processes=0", "collector.processes"),
+        ("collector.processes=3", "collector.processes"),
     ],
 )
 def test_bad_override_values_name_the_key(override, key):

@@ -26,10 +26,10 @@ def rows(path):
         return [{k: row[k] for k in DETERMINISTIC} for row in csv.DictReader(file)]
 
 
-def start_run(out):
+def start_run(out, *overrides):
     return subprocess.Popen(
-        [sys.executable, "-m", "amtc.train", "--config", "smoke", "--out", str(out), *OVERRIDES],
-        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "amtc.train", "--config", "smoke", "--out", str(out), *OVERRIDES, *overrides],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )
 
 
@@ -71,11 +71,14 @@ def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterru
     assert steps == [int(row["episode"]) for row in uninterrupted]
 
 
-def test_sigint_saves_a_checkpoint_and_exits_cleanly_then_resumes_exactly(uninterrupted, tmp_path):
+@pytest.mark.parametrize("processes", [1, 2])
+def test_sigint_saves_a_checkpoint_and_exits_cleanly_then_resumes_exactly(uninterrupted, tmp_path, processes):
+    """With the games in two processes, Ctrl-C (which reaches the worker too) still saves them all,
+    and the run gives the metrics of the one-process run."""
     out = tmp_path / "interrupted"
-    process = start_run(out)
+    process = start_run(out, f"collector.processes={processes}")
     wait_for_checkpoint(out, 1, process)
-    process.send_signal(signal.SIGINT)
+    os.killpg(process.pid, signal.SIGINT)  # as Ctrl-C does: to the whole process group
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == 130
     assert "Traceback" not in stderr and "--resume" in stderr
