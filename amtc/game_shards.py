@@ -321,6 +321,9 @@ class GameShardProcess:
 
     def __init__(self, count: int, curriculum: str, game_kwargs: dict[str, Any], *,
                  num_games: int, start: int, memory_fd: int):
+        if os.name != "posix":
+            raise RuntimeError("collector.processes > 1 needs a POSIX system (Linux, macOS): the game "
+                               "worker inherits its socket and shared memory as file descriptors")
         ours, theirs = socket.socketpair()
         package_root = str(Path(__file__).resolve().parent.parent)
         env = dict(os.environ)
