@@ -24,6 +24,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import traceback
 import weakref
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -269,7 +270,7 @@ def _serve(connection: Connection, memory_fd: int) -> None:
         views = slice_views(view_arrays(num_games, memory), start, start + count)
         shard = GameShard(count, curriculum, game_kwargs, views)
     except Exception as error:  # noqa: BLE001 - handed to the parent, which raises it
-        connection.send(("error", error))
+        _send_error(connection, error)
         return
     connection.send(("ok", None))
     while True:
@@ -280,10 +281,21 @@ def _serve(connection: Connection, memory_fd: int) -> None:
         try:
             connection.send(("ok", getattr(shard, method)(*args)))
         except Exception as error:  # noqa: BLE001 - handed to the parent, which raises it
-            connection.send(("error", error))
+            _send_error(connection, error)
         if method == "close":
             break
     connection.close()
+
+
+def _send_error(connection: Connection, error: Exception) -> None:
+    """Hand an exception to the parent with the child's traceback as a note (or, if it cannot be
+    pickled, a RuntimeError that names it)."""
+    where = "raised in the game worker process:\n" + traceback.format_exc()
+    error.add_note(where)
+    try:
+        connection.send(("error", error))
+    except Exception:  # noqa: BLE001 - an exception that does not pickle
+        connection.send(("error", RuntimeError(f"{error!r} {where}")))
 
 
 def _stop(process: subprocess.Popen, connection: Connection) -> None:

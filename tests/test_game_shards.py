@@ -72,8 +72,9 @@ def test_a_bad_action_for_a_worker_game_is_raised_here_and_the_env_still_closes(
     env = TeacherStudentBatchEnv(2, seed=0, processes=2, **GAME)
     td = env.reset()
     td["action"] = torch.tensor([[0.5, 0.0], [float("nan"), 0.0]])
-    with pytest.raises(ValueError, match="action must be finite"):
+    with pytest.raises(ValueError, match="action must be finite") as raised:
         env.step(td)
+    assert "raised in the game worker process" in "".join(raised.value.__notes__)
     worker = env._shards[1]._process
     env.close()
     assert worker.poll() is not None
