@@ -241,12 +241,10 @@ class TeacherStudentBatchEnv(EnvBase):
         games = [state for shard_states in self._call("state_dict") for state in shard_states]
         rows = []
         for index, row in enumerate(self._rows):
-            rows.append(dict(row))
+            saved = dict(row)
             for group, arrays in self._views.items():
-                if row.get(group):
-                    rows[-1][group] = {key: array[index].copy() for key, array in arrays.items()}
-                else:
-                    rows[-1][group] = None
+                saved[group] = {key: array[index].copy() for key, array in arrays.items()} if row.get(group) else None
+            rows.append(saved)
         return {"games": games, "rows": rows, "seed": self._seed, "resets": self._resets}
 
     def load_state_dict(self, state: dict) -> None:

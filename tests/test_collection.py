@@ -1,10 +1,10 @@
 import torch
 from tensordict.nn import TensorDictModuleBase
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.collection import CurriculumPolicy, UniformPolicy, make_collector
+from amtc.collection import CurriculumPolicy, make_collector
 from amtc.data import TrialAssembler
 from amtc.torchrl_env import TeacherStudentBatchEnv
+from uniform_policy import uniform_curriculum_policy
 
 GAME = dict(n_teachers=2, goals_per_teacher=1, teacher_steps=6, student_steps=5, layout="empty")
 
@@ -27,10 +27,7 @@ class ConstantPolicy(TensorDictModuleBase):
 def uniform_collector(num_games=3, batch_turns=8, seed=0, **game):
     torch.manual_seed(seed)
     env = TeacherStudentBatchEnv(num_games, seed=seed, **(GAME | game))
-    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
-    n_teachers = env.n_teachers
-    policies = {f"teacher_{k}": uniform for k in range(n_teachers)} | {"student": uniform}
-    policy = CurriculumPolicy(policies, n_teachers)
+    policy = uniform_curriculum_policy(env.n_teachers)
     return make_collector(env, policy, frames_per_batch=num_games * batch_turns), env
 
 

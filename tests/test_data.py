@@ -2,19 +2,16 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.collection import CurriculumPolicy, UniformPolicy, make_collector
+from amtc.collection import make_collector
 from amtc.data import TrialAssembler, buffer_state_dict, load_buffer_state_dict, make_buffer
 from amtc.torchrl_env import TeacherStudentBatchEnv
+from uniform_policy import uniform_curriculum_policy
 
 
 def collect_trials(curriculum="teachers", batches=4, **game):
     torch.manual_seed(0)
     env = TeacherStudentBatchEnv(3, curriculum=curriculum, seed=0, layout="empty", **game)
-    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
-    n_teachers = game.get("n_teachers", 1)
-    policies = {f"teacher_{k}": uniform for k in range(n_teachers)} | {"student": uniform}
-    collector = make_collector(env, CurriculumPolicy(policies, n_teachers), frames_per_batch=3 * 16)
+    collector = make_collector(env, uniform_curriculum_policy(env.n_teachers), frames_per_batch=3 * 16)
     assembler = TrialAssembler(3)
     trials = []
     for index, batch in enumerate(collector):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from amtc.collection import CurriculumPolicy, UniformPolicy, make_collector
-from amtc.car import ACTION_HIGH, ACTION_LOW
+from amtc.collection import make_collector
 from amtc.torchrl_env import TeacherStudentBatchEnv
+from uniform_policy import uniform_curriculum_policy
 
 # Episodes of 2 trials x 11 turns: 3 batches of 8 turns cross an episode end and its reset.
 GAME = dict(n_teachers=2, goals_per_teacher=1, teacher_steps=6, student_steps=5, layout="random")
@@ -17,9 +17,7 @@ GAME = dict(n_teachers=2, goals_per_teacher=1, teacher_steps=6, student_steps=5,
 
 def collect(env, batches, seed=0, turns=8):
     torch.manual_seed(seed)
-    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
-    policies = {f"teacher_{k}": uniform for k in range(env.n_teachers)} | {"student": uniform}
-    collector = make_collector(env, CurriculumPolicy(policies, env.n_teachers),
+    collector = make_collector(env, uniform_curriculum_policy(env.n_teachers),
                                frames_per_batch=env.batch_size[0] * turns)
     iterator = iter(collector)
     out = [next(iterator).clone() for _ in range(batches)]
