@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from amtc.world import CarWorld
+from amtc.envs.world import CarWorld
 
 
 def drive(world: CarWorld, throttle: float, steer: float, steps: int = 300) -> tuple[float, float]:

@@ -3,7 +3,7 @@
 (1) the raw AEC game under uniform random actions (one game in this process, the acting agent
 observed each turn); (1b) two such games at once, one per process, their rates summed: what the
 machine's cores give the bare game; (2) TorchRL's generic ``PettingZooWrapper`` over one game
-with a ``Collector`` and a random policy; (3) the lean adapter (:mod:`amtc.torchrl_env`) over
+with a ``Collector`` and a random policy; (3) the lean adapter (:mod:`amtc.rollout.batch_env`) over
 ``num_envs`` games with a ``Collector`` and the default preset's exploration policies (light
 networks with car-frame features, Ornstein-Uhlenbeck noise), for each ``--num-envs`` and each
 ``--processes`` (the games split over that many processes, ``collector.processes``); (4) the
@@ -29,9 +29,10 @@ from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import RandomPolicy
 
 from amtc import teacher_student_v0
-from amtc.collection import CurriculumPolicy, make_collector
-from amtc.config import load_config
-from amtc.train import make_agents, make_env, make_policies
+from amtc.rollout.policy import CurriculumPolicy
+from amtc.rollout.collector import make_collector
+from amtc.experiment.config import load_config
+from amtc.experiment.builders import make_agents, make_env, make_policies
 
 
 def _game(turns: int, seed: int) -> float:

@@ -1,6 +1,6 @@
 """Turns per second of the teacher-student game against the bare world it runs on.
 
-The game (``amtc.teacher_student_v0.raw_env`` with the paper's defaults) is stepped under
+The game (``amtc.envs.teacher_student_v0.raw_env`` with the paper's defaults) is stepped under
 seeded random actions, with ``observe()`` of the acting agent each turn as a policy would; it
 resets when its episode ends. The world alone (``CarWorld``) is stepped under the same actions,
 with ``state()`` and ``occupancy()`` each step, and a ``reset()`` every ``teacher_steps +
@@ -22,9 +22,9 @@ import time
 
 import numpy as np
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.teacher_student_v0 import raw_env
-from amtc.world import CarWorld
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.envs.teacher_student_v0 import raw_env
+from amtc.envs.world import CarWorld
 
 SEED = 0
 

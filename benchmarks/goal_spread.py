@@ -1,7 +1,7 @@
 """Where untrained teachers set goals: i.i.d. Gaussian against Ornstein-Uhlenbeck exploration.
 
 The default preset's game and agents, collected exactly as in training (``make_env``,
-``make_policies``, the collector and :class:`amtc.data.TrialAssembler`), before any update: for
+``make_policies``, the collector and :class:`amtc.learning.trials.TrialAssembler`), before any update: for
 each exploration setting it prints, over ``--trials`` trials with ``--steps`` teacher steps, the
 goal's distance from the start and its bearing from the start heading (0 degrees: straight
 ahead). The goals teachers set are what the student trains on and, with ``bc.target=trace``,
@@ -18,10 +18,12 @@ import math
 import numpy as np
 import torch
 
-from amtc.collection import CurriculumPolicy, make_collector
-from amtc.config import load_config
-from amtc.data import TrialAssembler
-from amtc.train import TURNS_PER_BATCH, make_agents, make_env, make_policies
+from amtc.rollout.policy import CurriculumPolicy
+from amtc.rollout.collector import make_collector
+from amtc.experiment.config import load_config
+from amtc.learning.trials import TrialAssembler
+from amtc.experiment.train import TURNS_PER_BATCH
+from amtc.experiment.builders import make_agents, make_env, make_policies
 
 SETTINGS = {
     "i.i.d. Gaussian, std 0.1 (paper)": ["td3.exploration_sigma=0.1", "td3.exploration_correlation=0"],

@@ -39,7 +39,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from amtc.run_dir import METRICS_FILE, atomic_write_bytes  # noqa: E402
+from amtc.experiment.run_dir import METRICS_FILE, atomic_write_bytes  # noqa: E402
 from benchmarks.stats import (  # noqa: E402
     CONFIDENCE, RESAMPLES, Estimate, bootstrap_band, bootstrap_ci, read_metrics, step_interpolate,
 )

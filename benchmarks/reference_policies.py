@@ -4,7 +4,7 @@
 - ``pursuit``: throttle 0.6, steering proportional to the goal's bearing in the car's frame
   (clipped to the steering range); a forward-only car, so goals behind it need a wide turn.
 
-Both run through :func:`amtc.train.evaluate` on the preset's evaluation sets, exactly as a
+Both run through :func:`amtc.experiment.builders.evaluate` on the preset's evaluation sets, exactly as a
 trained student is evaluated. Run:
 ``python -m benchmarks.reference_policies [--config PRESET] [key=value ...]`` (the overrides of
 ``python -m amtc.train``, e.g. the ``eval.*`` keys a sweep's scale sets).
@@ -17,10 +17,10 @@ import argparse
 import torch
 from tensordict import TensorDictBase
 
-from amtc.car import ACTION_HIGH
-from amtc.config import load_config
-from amtc.models import car_frame_features
-from amtc.train import evaluate, make_eval_sets
+from amtc.envs.car import ACTION_HIGH
+from amtc.experiment.config import load_config
+from amtc.learning.networks import car_frame_features
+from amtc.experiment.builders import evaluate, make_eval_sets
 
 STEER_GAIN = 2.0
 """Steering angle (rad) per radian of goal bearing."""

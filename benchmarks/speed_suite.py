@@ -24,7 +24,7 @@ from pathlib import Path
 
 import torch
 
-from amtc.run_dir import atomic_write_bytes
+from amtc.experiment.files import atomic_write_bytes
 from benchmarks import collection_speed, game_speed, update_speed, world_speed
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "speed.md"

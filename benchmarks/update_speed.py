@@ -1,6 +1,6 @@
-"""Time one TD3 update: the TorchRL agent (``amtc.agents.TD3Agent``) against plain PyTorch.
+"""Time one TD3 update: the TorchRL agent (``amtc.learning.td3.TD3Agent``) against plain PyTorch.
 
-Both run the same work on the same network classes (``amtc.models.ConvActor``/``ConvCritic``)
+Both run the same work on the same network classes (``amtc.learning.networks.ConvActor``/``ConvCritic``)
 and the same random batch of flat-key rows: a critic step every update (twin critics, target
 policy smoothing, squared error, Adam), an actor step every 2nd update, and after each actor
 step the soft update of the targets. Reported: the median over ``repeats`` of the mean time of
@@ -22,8 +22,8 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from amtc.agents import TD3Hyperparameters, make_agent
-from amtc.models import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkConfig, make_action_spec
+from amtc.learning.td3 import TD3Hyperparameters, make_agent
+from amtc.learning.networks import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkConfig, make_action_spec
 
 
 def random_batch(*, batch_size: int, state_dim: int, map_channels: int, generator: torch.Generator) -> TensorDict:

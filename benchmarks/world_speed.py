@@ -15,10 +15,10 @@ import time
 import numpy as np
 import pybullet as p
 
-from amtc.car import check_action
-from amtc.layouts import MAP_HALF
-from amtc.raster import MAP_PIXELS
-from amtc.world import CarWorld
+from amtc.envs.car import check_action
+from amtc.envs.layouts import MAP_HALF
+from amtc.envs.raster import MAP_PIXELS
+from amtc.envs.world import CarWorld
 
 
 def _physics_only(world: CarWorld, actions: np.ndarray) -> None:

@@ -2,9 +2,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.collection import make_collector
-from amtc.data import TrialAssembler, buffer_state_dict, load_buffer_state_dict, make_buffer
-from amtc.torchrl_env import TeacherStudentBatchEnv
+from amtc.rollout.collector import make_collector
+from amtc.learning.trials import TrialAssembler
+from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make_buffer
+from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from uniform_policy import uniform_curriculum_policy
 
 

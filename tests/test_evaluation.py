@@ -9,9 +9,12 @@ from PIL import Image
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
-from amtc import evaluation, layouts
-from amtc.evaluation import EvalCase, evaluate_student, is_reachable, make_eval_cases, save_attempts_gif
-from amtc.layouts import Box
+from amtc.experiment.builders import make_eval_sets
+from amtc.experiment.config import load_config
+from amtc.envs import layouts
+from amtc.experiment.evaluation import EvalCase, evaluate_student, make_eval_cases, save_attempts_gif
+from amtc.envs.reachability import free_cells, is_reachable
+from amtc.envs.layouts import Box
 
 # The quadrant x > 1, y > 1 sealed off by two walls of boxes: a pocket the car cannot enter.
 SEALED = (Box(0.5, 5.5, 1.0, 11.0), Box(5.5, 0.5, 11.0, 1.0))
@@ -91,7 +94,7 @@ def test_cases_never_join_the_pocket_to_the_outside():
 
 def test_free_cells_agree_with_layout_clearance():
     layout = layouts.racetrack()
-    free = evaluation.free_cells(layout, clearance=0.45, cell=0.5)
+    free = free_cells(layout, clearance=0.45, cell=0.5)
     centres = -11.0 + 0.25 + 0.5 * np.arange(44)
     for i, j in np.random.default_rng(0).integers(0, 44, size=(200, 2)):
         assert free[i, j] == (layouts.clearance(layout, centres[i], centres[j]) >= 0.45)
@@ -177,11 +180,14 @@ def test_bad_policy_output_and_bad_cases_raise_clear_errors():
         make_eval_cases("maze", 2, seed=0)
 
 
-def test_held_out_sets_have_the_stated_sizes_and_layouts():
-    sets = evaluation.held_out_sets()
-    assert len(sets["random"]) == 100 and len(sets["racetrack"]) == 50
+def test_a_runs_held_out_sets_follow_its_config_and_are_the_same_every_time():
+    config = load_config("default")
+    sets = make_eval_sets(config)
+    assert len(sets["train"]) == config.eval.train_goals and len(sets["racetrack"]) == config.eval.racetrack_goals
     assert all(case.layout == layouts.racetrack() for case in sets["racetrack"])
-    assert all(len(case.layout) == 5 for case in sets["random"])
+    assert all(2.0 <= case.distance <= config.eval.max_goal_distance for case in sets["train"])
+    again = make_eval_sets(config)
+    assert [(c.start, c.goal) for c in sets["train"]] == [(c.start, c.goal) for c in again["train"]]
 
 
 def test_gif_of_attempts_is_written_with_many_frames(tmp_path):

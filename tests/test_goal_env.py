@@ -4,7 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import amtc  # noqa: F401  (registers amtc/GoalReaching-v0)
-from amtc.goal_env import GoalReachingEnv
+from amtc.envs.goal_reaching import GoalReachingEnv
 
 
 def test_registered_env_passes_check_env():

@@ -5,19 +5,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.models import (
-    LIGHT,
-    MAP_SIZE,
-    PAPER,
-    ConvActor,
-    ConvCritic,
-    NetworkConfig,
-    car_frame_features,
-    max_pool_map,
-    make_action_spec,
-    make_actor,
-    make_critic,
-)
+from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkConfig, car_frame_features, max_pool_map, make_action_spec, make_actor, make_critic
 
 LOW = torch.tensor([0.0, -0.6])
 HIGH = torch.tensor([1.0, 0.6])

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from amtc.run_dir import metric_columns
+from amtc.experiment.run_dir import metric_columns
 from benchmarks.plot import FIGURES, by_condition, curve, find_runs, main, make_report
 from benchmarks.stats import bootstrap_ci
 

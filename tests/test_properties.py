@@ -9,9 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from amtc import teacher_student_v0
-from amtc.goal_env import GoalReachingEnv
-from amtc.observations import teacher_space
-from amtc.world import CarWorld
+from amtc.envs.goal_reaching import GoalReachingEnv
+from amtc.envs.observations import teacher_space
+from amtc.envs.world import CarWorld
 
 numbers = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),

@@ -12,9 +12,10 @@ import pytest
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from amtc.config import load_config
-from amtc.run_dir import metric_columns
-from amtc.train import main, train
+from amtc.experiment.config import load_config
+from amtc.experiment.run_dir import metric_columns
+from amtc.experiment.cli import train_main as main
+from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
 OVERRIDES = ["episodes=6"]

@@ -6,16 +6,10 @@ import os
 import pytest
 import torch
 
-import amtc.run_dir as run_dir_module
-from amtc.config import load_config
-from amtc.run_dir import (
-    METRIC_COLUMNS,
-    MetricsWriter,
-    RunDir,
-    atomic_torch_save,
-    atomic_write_bytes,
-    metric_columns,
-)
+import amtc.experiment.run_dir as run_dir_module
+from amtc.experiment.config import load_config
+from amtc.experiment.run_dir import METRIC_COLUMNS, MetricsWriter, RunDir, metric_columns
+from amtc.experiment.files import atomic_torch_save, atomic_write_bytes
 
 
 def _config(n_teachers=2):

@@ -7,8 +7,8 @@ import threading
 
 import pytest
 
-from amtc.config import load_config, save_config
-from amtc.run_dir import metric_columns
+from amtc.experiment.config import load_config, save_config
+from amtc.experiment.run_dir import metric_columns
 from benchmarks.sweep import (
     Job,
     SweepError,

@@ -5,9 +5,10 @@ import pytest
 from gymnasium.utils.env_checker import data_equivalence
 from pettingzoo.test import api_test, render_test, seed_test
 
-from amtc import observations, teacher_student_v0
-from amtc.rendering import STUDENT_PATH, TEACHER_PATH
-from amtc.teacher_student_v0 import STUDENT_PHASE, TEACHER_PHASE
+from amtc.envs import observations
+from amtc import teacher_student_v0
+from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
+from amtc.envs.teacher_student_v0 import STUDENT_PHASE, TEACHER_PHASE
 
 SMALL = dict(teacher_steps=8, student_steps=12)
 IDLE = np.zeros(2, dtype=np.float32)

@@ -6,9 +6,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from amtc.config import load_config
-from amtc.run_dir import metric_columns
-from amtc.train import main, train
+from amtc.experiment.config import load_config
+from amtc.experiment.run_dir import metric_columns
+from amtc.experiment.cli import train_main as main
+from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
 DETERMINISTIC = [c for c in metric_columns(1) if c != "wall_time"]
@@ -67,7 +68,7 @@ def test_bad_override_is_an_error_naming_the_key(tmp_path, capsys):
 
 
 def test_evaluate_cli_reports_the_last_checkpoint(smoke_run, capsys):
-    from amtc.evaluate import main as evaluate_main
+    from amtc.experiment.cli import evaluate_main
 
     assert evaluate_main([str(smoke_run)]) == 0
     table = capsys.readouterr().out
@@ -77,7 +78,7 @@ def test_evaluate_cli_reports_the_last_checkpoint(smoke_run, capsys):
 
 
 def test_evaluate_cli_names_a_missing_run(tmp_path, capsys):
-    from amtc.evaluate import main as evaluate_main
+    from amtc.experiment.cli import evaluate_main
 
     assert evaluate_main([str(tmp_path / "nothing")]) == 2
     assert "not found" in capsys.readouterr().err
@@ -86,7 +87,7 @@ def test_evaluate_cli_names_a_missing_run(tmp_path, capsys):
 @pytest.mark.parametrize("preset", ["1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc",
                                     "random-teacher", "trace-bc"])
 def test_every_paper_preset_builds_its_agents(preset):
-    from amtc.train import make_agents
+    from amtc.experiment.builders import make_agents
 
     config = load_config(preset)
     agents = make_agents(config, torch.device("cpu"))
@@ -106,7 +107,7 @@ def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_pat
 
 
 def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
-    from amtc.train import make_agents, make_eval_sets
+    from amtc.experiment.builders import make_agents, make_eval_sets
 
     config = load_config("smoke", ["network.car_frame=true", "network.map_pool=3", "network.kernels=[5,3]",
                                    "network.strides=[2,2]", "eval.max_goal_distance=4.5"])
@@ -119,7 +120,7 @@ def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
 
 
 def test_help_lists_every_config_key(capsys):
-    from amtc.config import config_to_dict
+    from amtc.experiment.config import config_to_dict
 
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])

@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from amtc import raster
-from amtc.layouts import ARENA_HALF, Box, RandomLayout, clearance, racetrack, sample_free_point
-from amtc.world import CarWorld
+from amtc.envs import raster
+from amtc.envs.layouts import ARENA_HALF, Box, RandomLayout, clearance, racetrack, sample_free_point
+from amtc.envs.world import CarWorld
 
 
 def random_actions(n, seed=0):

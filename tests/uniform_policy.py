@@ -1,7 +1,7 @@
 """The policy the collection tests drive games with: uniform random actions for every group."""
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.collection import CurriculumPolicy, UniformPolicy
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.rollout.policy import CurriculumPolicy, UniformPolicy
 
 
 def uniform_curriculum_policy(n_teachers: int) -> CurriculumPolicy:

@@ -6,34 +6,12 @@ advances every game by one turn of whichever agent's turn it is, through the gam
 (``observe``, ``step``, ``rewards``, ``infos``), so a single batched network call per group
 serves all games.
 
-Keys of each row (batch ``[num_games]``), at the root (the state an agent acts in) and under
-``"next"`` (after its action):
+The keys of each row are listed in :mod:`amtc.rollout.rows`.
 
-- ``("teacher", "state" | "occupancy")``: the teachers' view (7,) / (2, 75, 75); under ``next``
-  on a teacher's last step, the car where it set its goal (its part of the trial is over).
-- ``("student", "state" | "occupancy")``: the student's view (9,) / (3, 75, 75); under ``next``
-  on the attempt's last step, where the attempt ended (before the next trial starts).
-- ``phase`` (0 teacher, 1 student), ``teacher_index`` (acting or goal-setting teacher),
-  ``trial`` (index in the episode); ``is_init`` (bool): the acting agent's first turn of the
-  trial, where temporally correlated exploration noise starts afresh (TorchRL's ``is_init``
-  convention, per agent turn rather than per episode).
-- ``trial_done``, ``success``, ``student_reward``, ``teacher_reward``, ``final_distance``: the
-  trial's outcome, set on the step that ends it; ``episode_done``: the step ends an episode
-  (N * m trials).
-- ``action`` (2,): the acting agent's action. ``reward`` is the student's reward; ``done`` /
-  ``terminated`` mark where the game must be reset: the end of an episode, or in the
-  no-curriculum games the end of each trial (so ``next`` keeps where the attempt ended and the
-  reset brings the next goal).
-
-Only the views the data reads are built: under ``next``, the view of the agent that acted and
-of the agent that acts next; the root is the previous ``next``, so it holds the acting agent's
-view (the one ``phase`` names). Any other view is zeros (in the no-curriculum games the teacher
-view always is).
-
-With ``curriculum="none"`` the games are :class:`amtc.goal_env.GoalReachingEnv` s played
+With ``curriculum="none"`` the games are :class:`amtc.envs.goal_reaching.GoalReachingEnv` s played
 ``n_trials`` goals per episode (the no-curriculum baseline): every row is a student row.
 
-The games, and how one turn of a game becomes a row, live in :mod:`amtc.game_shards`; with
+The games, and how one turn of a game becomes a row, live in :mod:`amtc.rollout.shards`; with
 ``processes`` > 1 some of them are stepped in child processes, with the same rows.
 """
 
@@ -45,42 +23,18 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.data import Bounded, Unbounded
 from torchrl.envs import EnvBase
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.game_shards import (
-    NEXT_TRIAL, VIEW_SHAPES, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory,
-    slice_views, view_arrays, view_bytes,
-)
-from amtc.raster import MAP_PIXELS
-
-def _spec(num_games: int, device) -> Composite:
-    maps = lambda channels: Bounded(  # noqa: E731
-        0, 1, shape=(num_games, channels, MAP_PIXELS, MAP_PIXELS), dtype=torch.uint8, device=device
-    )
-    flag = lambda: Unbounded(shape=(num_games, 1), dtype=torch.bool, device=device)  # noqa: E731
-    number = lambda: Unbounded(shape=(num_games, 1), dtype=torch.float32, device=device)  # noqa: E731
-    index = lambda: Unbounded(shape=(num_games,), dtype=torch.int64, device=device)  # noqa: E731
-    views = {
-        group: Composite(state=Unbounded(shape=(num_games, size), device=device), occupancy=maps(channels),
-                         shape=(num_games,))
-        for group, (size, channels) in VIEW_SHAPES.items()
-    }
-    return Composite(
-        **views,
-        phase=index(), teacher_index=index(), trial=index(), is_init=flag(),
-        trial_done=flag(), success=flag(), episode_done=flag(),
-        student_reward=number(), teacher_reward=number(), final_distance=number(),
-        shape=(num_games,),
-    )
-
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.rollout.shards import NEXT_TRIAL, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory
+from amtc.rollout.rows import row_spec, slice_views, stack_rows, view_arrays, view_bytes
 
 class TeacherStudentBatchEnv(EnvBase):
     """``num_games`` teacher-student games as one TorchRL env of batch size ``[num_games]``.
 
     With ``processes`` > 1 the games are split into that many contiguous shards; the first is
-    stepped here and each other one in a child process (:mod:`amtc.game_shards`), so the physics
+    stepped here and each other one in a child process (:mod:`amtc.rollout.shards`), so the physics
     of the shards runs on several cores at once. The rows are the same for any ``processes``.
     """
 
@@ -118,7 +72,7 @@ class TeacherStudentBatchEnv(EnvBase):
         self._seed = seed
         self._resets = 0
         self._restored = False
-        self.observation_spec = _spec(num_games, device)
+        self.observation_spec = row_spec(num_games, device)
         self.action_spec = Bounded(
             torch.as_tensor(ACTION_LOW).expand(num_games, 2),
             torch.as_tensor(ACTION_HIGH).expand(num_games, 2),
@@ -171,46 +125,7 @@ class TeacherStudentBatchEnv(EnvBase):
     # TorchRL --------------------------------------------------------------------------------
 
     def _stack(self, done: list[bool] | None = None) -> TensorDict:
-        """The rows as one TensorDict, with ``reward`` / ``done`` / ``terminated`` from ``done``.
-
-        Each view is a copy of the shards' view arrays, zeroed where the row did not observe it,
-        and the TensorDict is built once, on the env's device (a nested build or a ``.to`` pass
-        costs several times more). The arrays are new each step: the collector keeps every
-        step's tensors until it stacks the batch.
-        """
-        rows = self._rows
-        n = len(rows)
-        views = {}
-        for group, arrays in self._views.items():
-            unobserved = [i for i, row in enumerate(rows) if not row[group]]
-            view = {}
-            for key, array in arrays.items():
-                copy = array.copy()
-                copy[unobserved] = 0
-                view[key] = torch.from_numpy(copy)
-            views[group] = view
-        index = torch.tensor([(r["phase"], r["teacher_index"], r["trial"]) for r in rows],
-                             dtype=torch.int64)
-        flags = torch.tensor([(r["trial_done"], r["success"], r["episode_done"], r["is_init"])
-                              for r in rows], dtype=torch.bool)
-        numbers = torch.tensor([(r["student_reward"], r["teacher_reward"], r["final_distance"])
-                                for r in rows], dtype=torch.float32)
-        done_flags = torch.tensor([False] * n if done is None else done, dtype=torch.bool).reshape(n, 1)
-        td = TensorDict(
-            {
-                **views,
-                "phase": index[:, 0], "teacher_index": index[:, 1], "trial": index[:, 2],
-                "trial_done": flags[:, 0:1], "success": flags[:, 1:2], "episode_done": flags[:, 2:3],
-                "is_init": flags[:, 3:4],
-                "student_reward": numbers[:, 0:1], "teacher_reward": numbers[:, 1:2],
-                "final_distance": numbers[:, 2:3],
-                "done": done_flags, "terminated": done_flags.clone(),
-            },
-            batch_size=[n], device=self.device,
-        )
-        if done is not None:
-            td.set("reward", numbers[:, 0:1].clone())
-        return td
+        return stack_rows(self._rows, self._views, self.device, done)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDict:
         mask = None

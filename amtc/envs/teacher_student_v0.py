@@ -13,7 +13,7 @@
 | Observation Values | state: bounded floats, occupancy: {0, 1}                 |
 
 The adversarial multi-teacher curriculum game (Adversarial Multi-Teacher Curriculum Design with
-Traces, 2023) over one resettable car world (:class:`amtc.world.CarWorld`). Teachers set goals
+Traces, 2023) over one resettable car world (:class:`amtc.envs.world.CarWorld`). Teachers set goals
 for a goal-conditioned student by driving there; a teacher scores when the student then fails to
 reach its goal, the student scores when it succeeds.
 
@@ -34,19 +34,19 @@ teacher_0, teacher_0, teacher_1, teacher_1, each followed by the student).
 ### Action Space
 
 Every agent drives the same car with ``Box([0, -0.6], [1, 0.6], (2,), float32)``: throttle in
-[0, 1] and steering angle in [-0.6, 0.6] rad (:func:`amtc.observations.action_space`). Finite
+[0, 1] and steering angle in [-0.6, 0.6] rad (:func:`amtc.envs.observations.action_space`). Finite
 values outside the box are clipped. NaN, inf, a shape other than (2,) or a non-numeric action
 raise ``ValueError``, and the game is left exactly as it was. An agent that is done must step
 with ``None`` (PettingZoo's dead step); anything else raises ``ValueError``.
 
 ### Observation Space
 
-A dict per agent (:mod:`amtc.observations`):
+A dict per agent (:mod:`amtc.envs.observations`):
 
-- Teachers (:func:`~amtc.observations.teacher_space`): ``state`` float32 (7,)
+- Teachers (:func:`~amtc.envs.observations.teacher_space`): ``state`` float32 (7,)
   ``[x, y, roll/pi, pitch/pi, yaw/pi, vx, vy]`` and ``occupancy`` uint8 (2, 75, 75), a north-up
   binary map of the arena: channels [car, obstacles].
-- Student (:func:`~amtc.observations.student_space`): ``state`` float32 (9,), the same seven
+- Student (:func:`~amtc.envs.observations.student_space`): ``state`` float32 (9,), the same seven
   values then the goal ``[gx, gy]``, and ``occupancy`` uint8 (3, 75, 75): [car, obstacles, goal
   disc of radius ``success_radius``].
 
@@ -108,8 +108,8 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``success_radius``: distance to the goal that counts as reaching it (m, > 0).
 - ``student_success_reward``, ``student_failure_reward``, ``teacher_success_reward`` (the
   student succeeded on the teacher's goal), ``teacher_failure_reward``: finite numbers.
-- ``layout``: passed to :class:`~amtc.world.CarWorld`: ``"random"``, ``"racetrack"``,
-  ``"empty"``, a :class:`~amtc.layouts.RandomLayout` or a list of boxes.
+- ``layout``: passed to :class:`~amtc.envs.world.CarWorld`: ``"random"``, ``"racetrack"``,
+  ``"empty"``, a :class:`~amtc.envs.layouts.RandomLayout` or a list of boxes.
 - ``goal_offset``: ``None`` (default) or ``(low, high)``: the goal gets ``+U(low, high)`` m on
   each axis. The paper's public code hid an offset of ``(0.6, 0.8)``; it is off here.
 - ``render_mode``: ``None`` or ``"rgb_array"``.
@@ -141,7 +141,7 @@ read them instead of infos): ``trial``, ``phase``, ``teacher_index`` (the teache
 current trial), ``goal`` (``(x, y)``, ``None`` until set), ``start_position``,
 ``teacher_path`` and ``student_path`` (tuples of ``(x, y)`` of the current trial, each starting
 at the start position), ``n_trials``, ``teachers`` (the teacher agents' names, in order; the
-student is ``STUDENT``, ``"student_0"``), and ``world`` (the :class:`~amtc.world.CarWorld`). Once
+student is ``STUDENT``, ``"student_0"``), and ``world`` (the :class:`~amtc.envs.world.CarWorld`). Once
 a trial ends they describe the next one; after the episode's end, the last one.
 ``state_dict()`` / ``load_state_dict()`` save and restore the game mid-episode (physics, the
 trial's start snapshot, the world's generator and the episode's bookkeeping) for an exact resume.
@@ -162,15 +162,9 @@ import numpy as np
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
-from amtc.observations import (
-    action_space,
-    student_observation,
-    student_space,
-    teacher_observation,
-    teacher_space,
-)
-from amtc.rendering import STUDENT_PATH, TEACHER_PATH, draw_top_down
-from amtc.world import CarWorld, resolve_layout
+from amtc.envs.observations import action_space, student_observation, student_space, teacher_observation, teacher_space
+from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, draw_top_down
+from amtc.envs.world import CarWorld, resolve_layout
 
 logger = logging.getLogger(__name__)
 

@@ -26,6 +26,7 @@ Build configs with ``load_config``, ``config_from_dict`` or ``dataclasses.replac
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import re
 import types
@@ -38,11 +39,20 @@ from typing import Any, ClassVar, Mapping, Sequence
 import torch
 import yaml
 
+from amtc.experiment.files import atomic_write_bytes
+
 CONFIG_VERSION = 1
 """Schema version this code reads and writes; bump it when keys change meaning."""
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
-"""Folder of the named presets (``configs/`` at the repository root)."""
+def _presets_folder() -> Path:
+    spec = importlib.util.find_spec("amtc.configs")
+    if spec is not None and spec.submodule_search_locations:
+        return Path(next(iter(spec.submodule_search_locations)))
+    raise ImportError("amtc.configs, the presets, is missing: reinstall amtc (pip install .)")
+
+
+CONFIG_DIR = _presets_folder()
+"""Folder of the named presets: ``configs/`` at the repository root, installed as ``amtc.configs``."""
 
 DEFAULT_PRESET = "default"
 
@@ -192,7 +202,7 @@ class CollectorConfig(_Section):
     8 games, gives each teacher of every paper run more than a 512-transition batch. An agent is
     not updated while its buffer holds fewer than ``td3.batch_size`` transitions.
     ``processes`` splits the games over that many processes (this one and ``processes - 1``
-    children, :mod:`amtc.game_shards`), so their physics runs on several cores; the results are
+    children, :mod:`amtc.rollout.shards`), so their physics runs on several cores; the results are
     the same for any value. Worth it with many games and a core to spare
     (``benchmarks/collection_speed.py``)."""
 
@@ -216,7 +226,7 @@ class TD3Config(_Section):
     ``goals_per_episode * gradient_steps`` steps an episode in every run.
     ``exploration_correlation`` (rho in [0, 1)): 0 is the paper's i.i.d. Gaussian exploration;
     above 0 the noise is an Ornstein-Uhlenbeck process with that correlation per step and std
-    ``exploration_sigma`` (``amtc.agents.TD3Hyperparameters`` says more)."""
+    ``exploration_sigma`` (``amtc.learning.td3.TD3Hyperparameters`` says more)."""
 
     SECTION: ClassVar[str] = "td3"
 
@@ -251,7 +261,7 @@ class NetworkConfig(_Section):
     """Actor/critic architecture: a named preset (``light`` for CPUs, ``paper`` for the paper's
     CNN), each key that is not null replacing that part of the preset. ``map_pool`` max-pools the
     map before the convolutions; ``car_frame`` adds the velocity and goal in the car's frame to
-    the state input (``amtc/models.py`` documents both)."""
+    the state input (:mod:`amtc.learning.networks` documents both)."""
 
     SECTION: ClassVar[str] = "network"
 
@@ -560,9 +570,6 @@ def load_config(path: str | Path | None = None, overrides: Sequence[str] = ()) -
 
 def save_config(config: Config, path: str | Path) -> None:
     """Write the config as YAML (atomically, so a crash never leaves half a config)."""
-    # Imported here: amtc.run_dir imports this module to read configs back.
-    from amtc.run_dir import atomic_write_bytes
-
     text = yaml.safe_dump(config_to_dict(config), sort_keys=False, default_flow_style=False)
     atomic_write_bytes(Path(path), text.encode("utf-8"))
 

@@ -1,7 +1,7 @@
 """GoalReaching-v0: the student alone, driving to a goal sampled in free space.
 
 This is the no-curriculum baseline's env and the evaluation env: the same car, arena and
-observations as the student of :mod:`amtc.teacher_student_v0`, with goals drawn uniformly from
+observations as the student of :mod:`amtc.envs.teacher_student_v0`, with goals drawn uniformly from
 the free space instead of set by a teacher.
 
 ## Action Space
@@ -11,7 +11,7 @@ clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
 ## Observation Space
 ``Dict(state: Box(9,) float32, occupancy: Box(0, 1, (3, 75, 75), uint8))``:
 ``state`` = [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy, gx, gy] and ``occupancy`` = the top-down
-maps [car, obstacles, goal disc] (see :mod:`amtc.raster`).
+maps [car, obstacles, goal disc] (see :mod:`amtc.envs.raster`).
 
 ## Rewards
 ``success_reward`` (+5) on the step that brings the car within ``success_radius`` of the goal,
@@ -45,9 +45,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from amtc.layouts import ARENA_HALF
-from amtc.observations import action_space, student_observation, student_space
-from amtc.world import CarWorld
+from amtc.envs.layouts import ARENA_HALF
+from amtc.envs.observations import action_space, student_observation, student_space
+from amtc.envs.world import CarWorld
 
 
 class GoalReachingEnv(gym.Env):

@@ -19,13 +19,12 @@ import io
 import logging
 import os
 import re
-import tempfile
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
-import torch
 
-from amtc.config import Config, read_config, save_config
+from amtc.experiment.config import Config, read_config, save_config
+from amtc.experiment.files import atomic_write_bytes
 
 logger = logging.getLogger(__name__)
 
@@ -71,45 +70,6 @@ def metric_columns(n_teachers: int) -> list[str]:
     at = columns.index("teacher_reward_last100") + 1
     columns[at:at] = [f"teacher_{i}_reward_last100" for i in range(n_teachers)]
     return columns
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (POSIX; a no-op where folders cannot be opened)."""
-    if not hasattr(os, "O_DIRECTORY"):
-        return
-    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
-    """Call ``write(binary_file)`` on a temp file next to ``path``, then replace ``path`` by it.
-    If anything fails, ``path`` keeps its old content and the temp file is removed."""
-    path = Path(path)
-    handle = tempfile.NamedTemporaryFile(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp", delete=False)
-    tmp = Path(handle.name)
-    try:
-        with handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the new one, never a part."""
-    _atomic_write(Path(path), lambda f: f.write(data))
-
-
-def atomic_torch_save(obj: Any, path: str | Path) -> None:
-    """``torch.save`` that never leaves a torn checkpoint: a failed save keeps the old file."""
-    _atomic_write(Path(path), lambda f: torch.save(obj, f))
 
 
 def _cell(key: str, value: Any) -> str:

@@ -2,12 +2,10 @@
 
 - Cases (:func:`make_eval_cases`): a start pose and a goal in free space on a layout, drawn only
   from ``numpy.random.default_rng(seed)``, so the same seed gives the same cases in every run and
-  process. :func:`held_out_sets` gives the project's two sets: 100 cases on the training layout
-  distribution and 50 on the racetrack.
+  process. A run's held-out sets are drawn from its ``eval.seed``
+  (:func:`amtc.experiment.builders.make_eval_sets`), the same in every run.
 - Reachability: a case is kept only if its goal is connected to its start through the free
-  space the car fits in (:func:`is_reachable`): a 4-connected flood fill over a grid of
-  ``REACH_CELL`` (0.25 m) cells whose centres keep ``REACH_CLEARANCE`` (the car's half width
-  plus 0.3 m) from every wall and box. Otherwise the case is drawn again.
+  space the car fits in (:func:`amtc.envs.reachability.is_reachable`); otherwise it is drawn again.
 - Running (:func:`evaluate_student`): every case is attempted once by the policy as given (pass
   the bare actor, not an exploration wrapper). Several worlds step in lock-step and one policy
   call serves all running attempts. An attempt ends on the step that brings the car within
@@ -33,26 +31,14 @@ import torch
 from PIL import Image
 from tensordict import TensorDict, TensorDictBase
 
-from amtc import layouts
-from amtc.car import FOOTPRINT_HALF_WIDTH
-from amtc.layouts import ARENA_HALF, Layout, RandomLayout
-from amtc.observations import student_observation
-from amtc.rendering import STUDENT_PATH, draw_top_down
-from amtc.world import TIME_STEP, CarWorld, resolve_layout
+from amtc.envs import layouts
+from amtc.envs.reachability import is_reachable
+from amtc.envs.layouts import ARENA_HALF, Layout, RandomLayout
+from amtc.envs.observations import student_observation
+from amtc.envs.rendering import STUDENT_PATH, draw_top_down
+from amtc.envs.world import TIME_STEP, CarWorld, resolve_layout
 
 logger = logging.getLogger(__name__)
-
-REACH_CELL = 0.25
-"""Side of a flood-fill cell (m)."""
-
-REACH_CLEARANCE = FOOTPRINT_HALF_WIDTH + 0.3
-"""Clearance a cell centre needs to count as drivable (m): the car's half width plus 0.3 m."""
-
-HELD_OUT_SEED = 20_230_001
-"""Seed of the project's held-out sets; the racetrack set uses ``HELD_OUT_SEED + 1``."""
-
-RANDOM_CASES = 100
-RACETRACK_CASES = 50
 
 _WORLD_SPAWN_MARGIN = 0.5
 """The smallest spawn margin a :class:`CarWorld` accepts; cases need at least this clearance."""
@@ -118,76 +104,6 @@ class EvalResult:
             "attempt_distance": self.attempt_distance.tolist(),
             "attempt_steps": self.attempt_steps.tolist(),
         }
-
-
-# Reachability ----------------------------------------------------------------------------------
-
-
-def _cell_centres(cell: float) -> np.ndarray:
-    count = int(round(2 * ARENA_HALF / cell))
-    return -ARENA_HALF + (np.arange(count) + 0.5) * (2 * ARENA_HALF / count)
-
-
-def free_cells(
-    layout: Layout, clearance: float = REACH_CLEARANCE, cell: float = REACH_CELL
-) -> np.ndarray:
-    """bool (n, n) grid, [row = x index, column = y index]: cell centres ``clearance`` clear.
-
-    The same distance as :func:`amtc.layouts.clearance`, computed for the whole grid at once.
-    """
-    if not (math.isfinite(cell) and 0 < cell < ARENA_HALF):
-        raise ValueError(f"cell must be in (0, {ARENA_HALF}) m, got {cell!r}")
-    if not (math.isfinite(clearance) and clearance >= 0):
-        raise ValueError(f"clearance must be >= 0, got {clearance!r}")
-    centres = _cell_centres(cell)
-    x, y = np.meshgrid(centres, centres, indexing="ij")
-    distance = ARENA_HALF - np.maximum(np.abs(x), np.abs(y))
-    for box in layouts.as_layout(layout):
-        half_x, half_y = box.half
-        dx = np.maximum(np.abs(x - box.x) - half_x, 0.0)
-        dy = np.maximum(np.abs(y - box.y) - half_y, 0.0)
-        distance = np.minimum(distance, np.hypot(dx, dy))
-    return distance >= clearance
-
-
-def is_reachable(
-    layout: Layout,
-    start: Sequence[float],
-    goal: Sequence[float],
-    *,
-    clearance: float = REACH_CLEARANCE,
-    cell: float = REACH_CELL,
-) -> bool:
-    """Whether ``goal`` (x, y) is connected to ``start`` (x, y, ...) through drivable cells.
-
-    A breadth-first flood fill over the 4-connected grid of :func:`free_cells`. A point whose own
-    cell is not drivable is unreachable.
-    """
-    free = free_cells(layout, clearance, cell)
-    count = free.shape[0]
-    size = 2 * ARENA_HALF / count
-
-    def index(point: Sequence[float]) -> tuple[int, int] | None:
-        i, j = (int(math.floor((float(v) + ARENA_HALF) / size)) for v in point[:2])
-        if 0 <= i < count and 0 <= j < count and free[i, j]:
-            return i, j
-        return None
-
-    source, target = index(start), index(goal)
-    if source is None or target is None:
-        return False
-    seen = np.zeros_like(free)
-    seen[source] = True
-    frontier = deque([source])
-    while frontier:
-        i, j = frontier.popleft()
-        if (i, j) == target:
-            return True
-        for a, b in ((i + 1, j), (i - 1, j), (i, j + 1), (i, j - 1)):
-            if 0 <= a < count and 0 <= b < count and free[a, b] and not seen[a, b]:
-                seen[a, b] = True
-                frontier.append((a, b))
-    return False
 
 
 # Cases -----------------------------------------------------------------------------------------
@@ -259,18 +175,6 @@ def make_eval_cases(
                 f"with margin {margin} m found in {max_tries} tries"
             )
     return tuple(cases)
-
-
-def held_out_sets(
-    *, n_boxes: int = 5, box_gap: float = 1.5, success_radius: float = 1.0
-) -> dict[str, tuple[EvalCase, ...]]:
-    """The project's held-out sets: ``"random"`` (100 cases, the training layout distribution)
-    and ``"racetrack"`` (50 cases), the same in every run."""
-    common = {"n_boxes": n_boxes, "box_gap": box_gap, "success_radius": success_radius}
-    return {
-        "random": make_eval_cases("random", RANDOM_CASES, HELD_OUT_SEED, **common),
-        "racetrack": make_eval_cases("racetrack", RACETRACK_CASES, HELD_OUT_SEED + 1, **common),
-    }
 
 
 # Running ---------------------------------------------------------------------------------------

@@ -27,14 +27,14 @@ from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from amtc.models import LIGHT, NetworkConfig, make_action_spec, make_actor, make_critic
-from amtc.objectives import BCLoss
-from amtc.world import TIME_STEP
+from amtc.learning.networks import LIGHT, NetworkConfig, make_action_spec, make_actor, make_critic
+from amtc.learning.bc_loss import BCLoss
+from amtc.envs.world import TIME_STEP
 
 
 @dataclass(frozen=True)
 class TD3Hyperparameters:
-    """TD3 settings; the defaults are DESIGN.md's (the paper's)."""
+    """TD3 settings; the defaults are the paper's."""
 
     gamma: float = 0.99
     tau: float = 0.005

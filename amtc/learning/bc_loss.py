@@ -1,4 +1,4 @@
-"""The student's behaviour-cloning loss (DESIGN.md section 1), in the shape of a TorchRL loss.
+"""The student's behaviour-cloning loss (``docs/method.md``), in the shape of a TorchRL loss.
 
 ``loss_bc = weight * mean over the batch of || pi_S(s, g) - a_target ||^2`` (squared L2 norm
 over the action dimensions). The weight is already applied: the student's actor loss is

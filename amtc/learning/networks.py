@@ -55,8 +55,8 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.layouts import ARENA_HALF
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.envs.layouts import ARENA_HALF
 
 MAP_SIZE = 75
 ACTION_DIM = 2

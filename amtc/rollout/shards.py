@@ -1,7 +1,7 @@
-"""The games behind :class:`amtc.torchrl_env.TeacherStudentBatchEnv`, in this process or another.
+"""The games behind :class:`amtc.rollout.batch_env.TeacherStudentBatchEnv`, in this process or another.
 
 A :class:`GameShard` holds some of the batch's games. One turn of each becomes a row: a dict of
-numbers (see :mod:`amtc.torchrl_env`) whose ``"teacher"`` / ``"student"`` entries say whether
+numbers (see :mod:`amtc.rollout.batch_env`) whose ``"teacher"`` / ``"student"`` entries say whether
 that view was observed, the views themselves being written into the batch's view arrays
 (:func:`view_arrays`) at the game's index. A :class:`GameShardProcess` runs a shard in a child
 process: PyBullet holds the GIL while it steps, so threads cannot overlap the physics, but a
@@ -32,46 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from amtc import teacher_student_v0
-from amtc.goal_env import GoalReachingEnv
-from amtc.raster import MAP_PIXELS
+from amtc.envs import teacher_student_v0
+from amtc.envs.goal_reaching import GoalReachingEnv
+from amtc.rollout.rows import Views, slice_views, view_arrays, view_bytes
 
 STUDENT = teacher_student_v0.STUDENT
-
-VIEW_SHAPES = {"teacher": (7, 2), "student": (9, 3)}
-"""State size and map channels of each group's view."""
-
-Views = dict[str, dict[str, np.ndarray]]
-
-
-def view_bytes(num_games: int) -> int:
-    """Bytes :func:`view_arrays` lays out for ``num_games`` games."""
-    return sum(num_games * (4 * size + channels * MAP_PIXELS * MAP_PIXELS)
-               for size, channels in VIEW_SHAPES.values())
-
-
-def view_arrays(num_games: int, buffer=None) -> Views:
-    """``{group: {"state": (n, S) float32, "occupancy": (n, C, 75, 75) uint8}}`` for both
-    groups, laid out in ``buffer`` (e.g. shared memory) in a fixed order, or zeros if None."""
-    views: Views = {}
-    offset = 0
-    for group, (size, channels) in VIEW_SHAPES.items():
-        shapes = {"state": ((num_games, size), np.float32),
-                  "occupancy": ((num_games, channels, MAP_PIXELS, MAP_PIXELS), np.uint8)}
-        views[group] = {}
-        for key, (shape, dtype) in shapes.items():
-            if buffer is None:
-                views[group][key] = np.zeros(shape, dtype)
-            else:
-                views[group][key] = np.ndarray(shape, dtype, buffer=buffer, offset=offset)
-                offset += int(np.prod(shape)) * np.dtype(dtype).itemsize
-    return views
-
-
-def slice_views(views: Views, start: int, stop: int) -> Views:
-    return {group: {key: array[start:stop] for key, array in arrays.items()}
-            for group, arrays in views.items()}
-
 
 NEXT_TRIAL = "next trial"
 """A reset request of a no-curriculum game between two goals of an episode (no new seed)."""
@@ -325,7 +290,7 @@ class GameShardProcess:
 
     ``memory_fd`` is shared memory holding :func:`view_arrays` for all ``num_games`` games (from
     :func:`shared_memory`); the child writes its games' views there. The child is a fresh
-    interpreter (``python -m amtc.game_shards``) joined by a socket pair: unlike
+    interpreter (``python -m amtc.rollout.shards``) joined by a socket pair: unlike
     multiprocessing's spawn, it does not re-import the caller's main script, so any script can
     use it without an ``if __name__ == "__main__"`` guard, and no PyBullet or torch state is
     copied into it.
@@ -342,7 +307,7 @@ class GameShardProcess:
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [package_root, env.get("PYTHONPATH")]))
         with theirs:
             self._process = subprocess.Popen(
-                [sys.executable, "-m", "amtc.game_shards", str(theirs.fileno()), str(memory_fd)],
+                [sys.executable, "-m", "amtc.rollout.shards", str(theirs.fileno()), str(memory_fd)],
                 pass_fds=[theirs.fileno(), memory_fd], env=env,
             )
         self._connection = Connection(ours.detach())

@@ -1,7 +1,7 @@
 """The resettable PyBullet car world: arena, car, obstacle layouts, exact snapshots, observations.
 
-No agents and no rewards live here; the games in :mod:`amtc.goal_env` and
-:mod:`amtc.teacher_student_v0` are built on top of it.
+No agents and no rewards live here; the games in :mod:`amtc.envs.goal_reaching` and
+:mod:`amtc.envs.teacher_student_v0` are built on top of it.
 
 - Physics: one PyBullet DIRECT client per instance, every call with its ``physicsClientId``, so
   many worlds can share a process. Gravity -10 m/s², time step 1/30 s, one physics step per
@@ -9,15 +9,15 @@ No agents and no rewards live here; the games in :mod:`amtc.goal_env` and
 - Arena: a floor and four walls around the free space ``|x|, |y| < 11`` m.
 - Obstacles: static axis-aligned boxes (mass 0). The bodies are made once and reused; a new
   layout moves them, and boxes a layout does not use are parked below the floor.
-- Layouts (``layout=``): ``"random"`` (:class:`~amtc.layouts.RandomLayout` defaults: five
-  2 x 2 m boxes, redrawn at every reset), a :class:`~amtc.layouts.RandomLayout` of your own,
+- Layouts (``layout=``): ``"random"`` (:class:`~amtc.envs.layouts.RandomLayout` defaults: five
+  2 x 2 m boxes, redrawn at every reset), a :class:`~amtc.envs.layouts.RandomLayout` of your own,
   ``"racetrack"`` (a fixed loop, held out for evaluation), ``"empty"``, or a list of boxes.
 - Reset: the car is set at rest on the floor at a point of the free space at least
   ``spawn_margin`` from every wall and box, heading uniform in [-pi, pi).
 - Snapshots: :meth:`CarWorld.snapshot` captures the whole physical state (PyBullet's
   ``saveState``) and the layout; :meth:`CarWorld.restore` puts it back, after which the same
   actions replay bit-identically. The car's controller keeps no state of its own.
-- Observations: :meth:`CarWorld.state` and :meth:`CarWorld.occupancy` (see :mod:`amtc.raster`).
+- Observations: :meth:`CarWorld.state` and :meth:`CarWorld.occupancy` (see :mod:`amtc.envs.raster`).
 - Randomness: one ``numpy.random.Generator``, seeded through ``reset(seed=...)``.
 """
 
@@ -33,10 +33,11 @@ from typing import Any, Sequence
 import numpy as np
 import pybullet as p
 
-from amtc import layouts, raster
-from amtc.car import Car, check_action, load_data_path
-from amtc.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
-from amtc.rendering import STUDENT_PATH, draw_top_down
+from amtc.envs import layouts
+from amtc.envs import raster
+from amtc.envs.car import Car, check_action, load_data_path
+from amtc.envs.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
+from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 
 GRAVITY = -10.0
 TIME_STEP = 1.0 / 30.0

@@ -7,8 +7,8 @@ from typing import Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
-from amtc.car import Car
-from amtc.layouts import ARENA_HALF, MAP_HALF, Layout
+from amtc.envs.car import Car
+from amtc.envs.layouts import ARENA_HALF, MAP_HALF, Layout
 
 IMAGE_PIXELS = 480
 _SCALE = IMAGE_PIXELS / (2 * MAP_HALF)

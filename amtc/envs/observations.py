@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from amtc.car import ACTION_HIGH, ACTION_LOW
-from amtc.layouts import MAP_HALF
-from amtc.raster import MAP_PIXELS
-from amtc.world import CarWorld
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.envs.layouts import MAP_HALF
+from amtc.envs.raster import MAP_PIXELS
+from amtc.envs.world import CarWorld
 
 _SPEED_BOUND = 50.0
 _STATE_LOW = np.array([-MAP_HALF, -MAP_HALF, -1, -1, -1, -_SPEED_BOUND, -_SPEED_BOUND], np.float32)

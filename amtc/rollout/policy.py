@@ -1,6 +1,6 @@
 """Collection: one policy that routes each game's turn to the acting agent, and the collector.
 
-Every row of :class:`amtc.torchrl_env.TeacherStudentBatchEnv` is a turn of one agent: teacher
+Every row of :class:`amtc.rollout.batch_env.TeacherStudentBatchEnv` is a turn of one agent: teacher
 ``k`` in the teacher phase, the student in the student phase. :class:`CurriculumPolicy` runs each
 agent's (exploration) policy once on all rows where that agent acts, so one network call per
 agent serves every game.
@@ -13,18 +13,11 @@ from typing import Mapping
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.collectors import Collector
 
-from amtc.torchrl_env import TeacherStudentBatchEnv
-
-STUDENT_GROUP = "student"
+from amtc.rollout.rows import STUDENT_GROUP, teacher_group
 
 _POLICY_IO_KEYS = {"state", "occupancy", "is_init", "action"}
 """What a policy reads and writes; any other entry it writes is its memory."""
-
-
-def teacher_group(index: int) -> str:
-    return f"teacher_{index}"
 
 
 class UniformPolicy(TensorDictModuleBase):
@@ -113,22 +106,3 @@ class CurriculumPolicy(TensorDictModuleBase):
         self._act(STUDENT_GROUP, "student", tensordict, student_rows, action)
         tensordict.set("action", action)
         return tensordict
-
-
-def make_collector(env: TeacherStudentBatchEnv, policy: CurriculumPolicy,
-                   frames_per_batch: int) -> Collector:
-    """A TorchRL collector over the batched games; ``frames_per_batch`` counts turns of all games.
-
-    Each batch is the collector's own buffer, overwritten by the next one (``return_same_td``):
-    this saves a copy of every batch (the maps make it tens of MB), and
-    :class:`amtc.data.TrialAssembler` copies whatever it keeps. Clone a batch to hold on to it.
-    """
-    return Collector(
-        env,
-        policy,
-        frames_per_batch=frames_per_batch,
-        total_frames=-1,
-        split_trajs=False,
-        return_same_td=True,
-        auto_register_policy_transforms=False,
-    )

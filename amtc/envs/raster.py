@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from amtc.car import FOOTPRINT_FRONT, FOOTPRINT_HALF_WIDTH, FOOTPRINT_REAR
-from amtc.layouts import ARENA_HALF, MAP_HALF, Layout
+from amtc.envs.car import FOOTPRINT_FRONT, FOOTPRINT_HALF_WIDTH, FOOTPRINT_REAR
+from amtc.envs.layouts import ARENA_HALF, MAP_HALF, Layout
 
 MAP_PIXELS = 75
 PIXEL_SIZE = 2 * MAP_HALF / MAP_PIXELS

@@ -1,0 +1,122 @@
+"""The pieces of a run, built from its config: env, agents, collection policies, buffers, goal sets.
+
+``train`` and ``evaluate`` and the benchmarks build through these, so a piece is made the same
+way wherever it is used.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.envs.layouts import RandomLayout
+from amtc.experiment.config import Config
+from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
+from amtc.learning.networks import PRESETS, NetworkConfig
+from amtc.learning.replay import make_buffer
+from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
+from amtc.rollout.batch_env import TeacherStudentBatchEnv
+from amtc.rollout.policy import UniformPolicy
+from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+
+
+def game_kwargs(config: Config) -> dict:
+    game = config.game
+    layout = RandomLayout(n_boxes=game.n_boxes, gap=game.box_gap) if game.layout == "random" else game.layout
+    kwargs = dict(
+        n_teachers=game.n_teachers, goals_per_teacher=game.goals_per_teacher,
+        teacher_steps=game.teacher_steps, student_steps=game.student_steps,
+        success_radius=game.success_radius, layout=layout,
+        student_success_reward=game.student_success_reward,
+        student_failure_reward=game.student_failure_reward,
+        teacher_success_reward=game.teacher_success_reward,
+        teacher_failure_reward=game.teacher_failure_reward,
+    )
+    if game.goal_offset is not None:
+        kwargs["goal_offset"] = tuple(game.goal_offset)
+    return kwargs
+
+
+def make_env(config: Config) -> TeacherStudentBatchEnv:
+    return TeacherStudentBatchEnv(
+        config.collector.num_envs, curriculum=config.game.curriculum, seed=config.seed,
+        processes=config.collector.processes, **game_kwargs(config),
+    )
+
+
+def make_network(config: Config) -> NetworkConfig:
+    preset = PRESETS[config.network.preset]
+    changes = {}
+    for key, name in (("conv_channels", "conv_channels"), ("kernels", "kernel_sizes"),
+                      ("strides", "strides"), ("head", "head_hidden"), ("map_pool", "map_pool"),
+                      ("car_frame", "car_frame")):
+        value = getattr(config.network, key)
+        if value is not None:
+            changes[name] = tuple(value) if isinstance(value, (list, tuple)) else value
+    return NetworkConfig(**{**preset.__dict__, **changes})
+
+
+def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
+    """One TD3 agent per learning group: ``teacher_{k}`` (unless teachers do not learn) and ``student``."""
+    td3 = config.td3
+    hyper = TD3Hyperparameters(
+        gamma=td3.gamma, tau=td3.tau, policy_noise=td3.policy_noise, noise_clip=td3.noise_clip,
+        policy_delay=td3.policy_delay, actor_lr=td3.lr, critic_lr=td3.lr,
+        exploration_sigma=td3.exploration_sigma, exploration_correlation=td3.exploration_correlation,
+    )
+    network = make_network(config)
+    agents: dict[str, TD3Agent] = {}
+    if config.game.curriculum == "teachers":
+        for k in range(config.game.n_teachers):
+            agents[teacher_group(k)] = make_agent(
+                state_dim=7, map_channels=2, network=network, hyperparameters=hyper, device=device
+            )
+    use_bc = config.bc.weight > 0 and config.game.curriculum != "none"
+    teacher_actors = [agents[teacher_group(k)].actor for k in range(config.game.n_teachers)] \
+        if config.game.curriculum == "teachers" else []
+    agents[STUDENT_GROUP] = make_agent(
+        state_dim=9, map_channels=3, network=network, hyperparameters=hyper,
+        bc_target=config.bc.target if use_bc else None, bc_weight=config.bc.weight,
+        teacher_actors=teacher_actors, device=device,
+    )
+    return agents
+
+
+def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) -> dict:
+    """The collection policy of every group: uniform random during warm-up and for random teachers."""
+    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
+    policies = {}
+    for k in range(config.game.n_teachers):
+        group = teacher_group(k)
+        policies[group] = agents[group].exploration_policy if explore and group in agents else uniform
+    policies[STUDENT_GROUP] = agents[STUDENT_GROUP].exploration_policy if explore else uniform
+    return policies
+
+
+def make_buffers(config: Config) -> dict:
+    """A replay buffer per learning group, and the teachers' traces unless there are none."""
+    groups = [STUDENT_GROUP]
+    if config.game.curriculum == "teachers":
+        groups += [teacher_group(k) for k in range(config.game.n_teachers)]
+    if config.game.curriculum != "none":
+        groups.append("trace")
+    return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
+
+
+def make_eval_sets(config: Config) -> dict:
+    common = dict(n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
+                  success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance)
+    sets = {"train": make_eval_cases(config.game.layout, config.eval.train_goals, config.eval.seed, **common)}
+    if config.eval.racetrack_goals:
+        sets["racetrack"] = make_eval_cases("racetrack", config.eval.racetrack_goals, config.eval.seed + 1, **common)
+    return sets
+
+
+def evaluate(actor, eval_sets: dict, config: Config, device) -> dict[str, EvalResult]:
+    """The student ``actor`` (no exploration noise) on each held-out set, as the run configures."""
+    return {
+        name: evaluate_student(actor, cases, max_steps=config.eval.max_steps,
+                               success_radius=config.game.success_radius,
+                               num_envs=config.collector.num_envs, device=device)
+        for name, cases in eval_sets.items()
+    }

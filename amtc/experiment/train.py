@@ -1,0 +1,194 @@
+"""Train n TD3 teachers and a goal-conditioned TD3 student with behaviour cloning.
+
+The algorithm (``docs/method.md``), as the loop below runs it:
+
+1. ``num_envs`` games are collected in lock-step by a TorchRL ``Collector``; every turn, each
+   game's acting agent (teacher ``k`` or the student) acts with its exploration policy.
+2. Rows are cut into complete trials (:class:`amtc.learning.trials.TrialAssembler`): teacher transitions get
+   the trial's sparse reward on their last, terminal step; student transitions are terminal on
+   success and truncated on time-out; the teacher's trace is relabelled with its goal.
+3. Algorithm 1: for every trial that ended, one update of the teacher who set its goal and one of
+   the student (``td3.gradient_steps`` gradient steps each), so the number of goals and student
+   updates per episode is the same for every teacher count. The student's actor loss adds the
+   BC term (``bc.target``: ``policy`` or ``trace``, weight ``bc.weight``).
+4. Every ``eval.every_episodes`` episodes the student is evaluated without noise on the held-out
+   goals; one row goes to ``metrics.csv`` and TensorBoard.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import time
+from pathlib import Path
+
+import torch
+from tensorboard.compat.proto.event_pb2 import Event, SessionLog
+from torchrl.record.loggers import TensorboardLogger
+from tqdm import tqdm
+
+from amtc.experiment.builders import evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
+from amtc.experiment.checkpoint import load_checkpoint, save_checkpoint
+from amtc.experiment.config import Config, resolve_device
+from amtc.experiment.run_dir import RunDir
+from amtc.experiment.train_state import TrainState
+from amtc.learning.replay import load_buffer_state_dict
+from amtc.learning.td3 import TD3Agent
+from amtc.learning.trials import Trial, TrialAssembler
+from amtc.rollout.collector import make_collector
+from amtc.rollout.policy import CurriculumPolicy
+from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+
+logger = logging.getLogger("amtc.train")
+
+TURNS_PER_BATCH = 32
+"""Turns each game takes per collector batch."""
+
+
+def store(trial: Trial, buffers: dict) -> None:
+    if trial.teacher is not None:
+        group = teacher_group(trial.record.teacher_index)
+        if group in buffers:
+            buffers[group].extend(trial.teacher)
+        buffers["trace"].extend(trial.trace)
+    buffers[STUDENT_GROUP].extend(trial.student)
+
+
+def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, float]:
+    """``steps`` gradient steps of one agent, once its buffer holds a batch."""
+    losses: dict[str, float] = {}
+    if len(buffer) < buffer.batch_size:
+        return losses
+    for _ in range(steps):
+        bc_batch = trace_buffer.sample() if agent.needs_bc_batch else None
+        losses.update(agent.update(buffer.sample(), bc_batch=bc_batch))
+    return losses
+
+
+def purge_tensorboard_after(tb: TensorboardLogger, episode: int) -> None:
+    """Hide the scalars a killed run logged after its checkpoint; the resumed run logs them again.
+
+    TensorBoard drops earlier events at or past the step of a session-start event (what
+    ``SummaryWriter(purge_step=...)`` writes).
+    """
+    tb.experiment.file_writer.add_event(
+        Event(step=episode + 1, session_log=SessionLog(status=SessionLog.START))
+    )
+
+
+class _StopRequest:
+    """Turns SIGINT into a flag read between batches, so the run stops at a clean point."""
+
+    def __init__(self):
+        self.requested = False
+
+    def __enter__(self):
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+        logger.warning("interrupt received: finishing this batch, then saving a checkpoint")
+
+    def __exit__(self, *exc):
+        signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple[Path, bool]:
+    """Run (or with ``resume``, continue) training; returns the run folder and whether it finished."""
+    if resume:
+        run = RunDir.open(out)
+        config = run.config
+        checkpoint = load_checkpoint(run)
+    else:
+        run = RunDir.create(out, config)
+        checkpoint = None
+    device = resolve_device(config)
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    env = make_env(config)
+    agents = make_agents(config, device)
+    buffers = make_buffers(config)
+    eval_sets = make_eval_sets(config)
+    assembler = TrialAssembler(config.collector.num_envs)
+    state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
+                       next_eval=config.eval.every_episodes,
+                       next_checkpoint=config.log.checkpoint_every_episodes)
+    if checkpoint is not None:
+        for group, agent in agents.items():
+            agent.load_state_dict(checkpoint["agents"][group])
+        for group, buffer in buffers.items():
+            load_buffer_state_dict(buffer, checkpoint["buffers"][group])
+        env.load_state_dict(checkpoint["env"])
+        assembler.load_state_dict(checkpoint["assembler"])
+        state = TrainState.from_state_dict(checkpoint["state"])
+        run.metrics.truncate_after(state.episodes)
+        logger.info("resuming %s after episode %d", run.path, state.episodes)
+    policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
+                              config.game.n_teachers, device=device)
+    collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
+    if checkpoint is not None:
+        policy.load_memory_state_dict(checkpoint["exploration_memory"])
+        torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
+    tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
+    if tb is not None and checkpoint is not None:
+        purge_tensorboard_after(tb, state.episodes)
+    bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
+               disable=not config.log.progress_bar)
+    started = time.perf_counter() - state.wall_time
+    finished = False
+
+    with _StopRequest() as stop_request:
+        for batch in collector:
+            state.env_steps += batch.numel()
+            state.teacher_steps += int((batch["phase"] == 0).sum())
+            state.student_steps += int((batch["phase"] == 1).sum())
+            trials = assembler.add(batch)
+            for trial in trials:
+                store(trial, buffers)
+                state.record(trial, config.game.curriculum)
+            if not state.warming_up:
+                for trial in trials:
+                    group = teacher_group(trial.record.teacher_index)
+                    learners = [(group, "teacher", None)] if group in agents else []
+                    learners.append((STUDENT_GROUP, "student", buffers.get("trace")))
+                    for name, prefix, trace in learners:
+                        step_losses = update(agents[name], buffers[name], config.td3.gradient_steps, trace)
+                        for key, value in step_losses.items():
+                            state.losses[f"{prefix}_{key}"].append(value)
+                        if step_losses:
+                            state.gradient_steps += config.td3.gradient_steps
+            done = int(batch["next", "episode_done"].sum())
+            state.episodes += done
+            bar.update(done)
+            state.wall_time = time.perf_counter() - started
+            if state.warming_up and state.episodes >= config.collector.warmup_episodes:
+                state.warming_up = False
+                policy.policies = make_policies(config, agents, explore=True)
+            finished = state.episodes >= config.episodes or (
+                config.env_steps is not None and state.env_steps >= config.env_steps)
+            if state.episodes >= state.next_eval or finished:
+                every = config.eval.every_episodes
+                state.next_eval = (state.episodes // every + 1) * every
+                results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device)
+                state.last_success = results["train"].success_rate
+                row = state.metrics_row(results)
+                run.metrics.append(row)
+                state.losses.clear()
+                if tb is not None:
+                    for key, value in row.items():
+                        if key != "episode" and value is not None:
+                            tb.log_scalar(key, float(value), step=state.episodes)
+            if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
+                every = config.log.checkpoint_every_episodes
+                state.next_checkpoint = (state.episodes // every + 1) * every
+                save_checkpoint(run, state, agents, buffers, env, assembler, policy)
+            bar.set_postfix(success=f"{state.last_success:.2f}",
+                            steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
+            if finished or stop_request.requested:
+                break
+    bar.close()
+    collector.shutdown()
+    env.close()
+    return run.path, finished

@@ -1,0 +1,1 @@
+"""The named presets, shipped inside the package as ``amtc.configs`` (``load_config("smoke")``)."""
