@@ -23,7 +23,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from amtc.learning.td3 import TD3Hyperparameters, make_agent
-from amtc.learning.networks import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkConfig, make_action_spec
+from amtc.learning.networks import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkSpec, make_action_spec
 
 
 def random_batch(*, batch_size: int, state_dim: int, map_channels: int, generator: torch.Generator) -> TensorDict:
@@ -57,7 +57,7 @@ def random_batch(*, batch_size: int, state_dim: int, map_channels: int, generato
 class PlainTD3:
     """The same TD3 update written directly in PyTorch (the reference for TorchRL's overhead)."""
 
-    def __init__(self, *, state_dim: int, map_channels: int, network: NetworkConfig, hyper: TD3Hyperparameters):
+    def __init__(self, *, state_dim: int, map_channels: int, network: NetworkSpec, hyper: TD3Hyperparameters):
         spec = make_action_spec()
         self.low, self.high = spec.space.low, spec.space.high
         self.hyper = hyper

@@ -1,4 +1,4 @@
-# Default run of `python -m amtc.train`: the whole method (1 teacher x 4 goals, TD3 for both, trace BC) at a small scale, about 10 minutes on 2 CPU cores. Short 60/90-step trials in the empty arena, held-out goals 2-5 m away (within reach of 90 steps). Three choices make learning visible at this length (README, "The default run"): car-frame features in the light network, correlated (Ornstein-Uhlenbeck) exploration so teachers set goals in more directions than straight ahead, and BC on the teachers' goal-relabelled traces.
+# Default run of `python -m amtc.train`: the whole method (1 teacher x 4 goals, TD3 for both, trace BC) at a small scale, about 10 minutes on 2 CPU cores. Short 60/90-step trials in the empty arena, held-out goals 2-5 m away (within reach of 90 steps). Three choices make learning visible at this length (docs/training.md, "The default run, and why"): car-frame features in the light network, correlated (Ornstein-Uhlenbeck) exploration so teachers set goals in more directions than straight ahead, and BC on the teachers' goal-relabelled traces.
 episodes: 400
 game:
   layout: empty

@@ -2,12 +2,14 @@
 
 import dataclasses
 import re
+import subprocess
+import sys
 import warnings
 
 import pytest
 import torch
 
-from amtc.experiment.config import CONFIG_DIR, CONFIG_VERSION, Config, ConfigError, TD3Config, config_from_dict, config_to_dict, load_config, read_config, resolve_device, save_config
+from amtc.experiment.config import CONFIG_DIR, CONFIG_VERSION, Config, ConfigError, TD3Config, config_from_dict, config_to_dict, key_descriptions, load_config, read_config, resolve_device, save_config
 
 PRESETS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 PAPER_PRESETS = ["1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc", "random-teacher", "trace-bc"]
@@ -250,3 +252,54 @@ def test_resolve_device():
 def test_random_teachers_with_policy_bc_is_refused_naming_bc_target():
     with pytest.raises(ValueError, match="bc.target"):
         load_config("random-teacher", ["bc.target=policy"])
+
+
+def test_a_key_given_twice_in_a_preset_is_refused_naming_the_key_file_and_line(tmp_path):
+    preset = tmp_path / "twice.yaml"
+    preset.write_text("seed: 1\ntd3:\n  lr: 1e-3\n  lr: 1e-4\n")
+    with pytest.raises(ConfigError, match=r"twice\.yaml, line 4.*duplicate key 'lr'"):
+        load_config(preset)
+    preset.write_text("seed: 1\nseed: 2\n")
+    with pytest.raises(ConfigError, match=r"duplicate key 'seed'"):
+        load_config(preset)
+
+
+def test_an_empty_preset_is_refused_and_an_empty_mapping_means_the_defaults(tmp_path):
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("# nothing yet\n")
+    with pytest.raises(ConfigError, match=r"empty\.yaml: the file is empty"):
+        load_config(empty)
+    nothing = tmp_path / "nothing.yaml"
+    nothing.write_text("{}\n")
+    assert load_config(nothing) == Config()
+
+
+def test_a_binary_preset_is_refused_naming_the_file(tmp_path):
+    binary = tmp_path / "model.yaml"
+    binary.write_bytes(b"\x80\x02}q\x00(X\x04\x00\x00\x00seedq\x01K\x01u.")
+    with pytest.raises(ConfigError, match=r"model\.yaml: not a YAML text file"):
+        load_config(binary)
+
+
+def test_every_key_has_a_description_and_help_lists_it():
+    from amtc.experiment.cli import _config_keys_help
+
+    descriptions = key_descriptions()
+    flat = []
+    for name, value in config_to_dict(Config()).items():
+        flat += [f"{name}.{key}" for key in value] if isinstance(value, dict) else [name]
+    assert list(descriptions) == flat
+    assert all(descriptions.values()), [key for key, text in descriptions.items() if not text]
+    help_lines = _config_keys_help().splitlines()
+    assert len(help_lines) == len(flat)
+    for key, line in zip(flat, help_lines):
+        assert line.split()[0].split("=")[0] == key and line.rstrip().endswith(descriptions[key])
+
+
+def test_help_answers_without_importing_torch():
+    code = ("import sys\nfrom amtc.experiment.cli import train_main\n"
+            "try:\n    train_main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "assert 'torch' not in sys.modules, 'torch imported'\nassert 'pybullet' not in sys.modules\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "td3.lr=0.0003" in result.stdout and "Adam learning rate" in result.stdout

@@ -12,7 +12,10 @@ from tensordict.nn import TensorDictModule
 from amtc.experiment.builders import make_eval_sets
 from amtc.experiment.config import load_config
 from amtc.envs import layouts
-from amtc.experiment.evaluation import EvalCase, evaluate_student, make_eval_cases, save_attempts_gif
+from amtc.experiment.evaluation import (HIT, MISS, EvalCase, evaluate_student, make_eval_cases,
+                                       save_attempts_gif)
+from amtc.envs.goal_reaching import GoalReachingEnv
+from amtc.envs.rendering import CAR, GOAL_FILL
 from amtc.envs.reachability import free_cells, is_reachable
 from amtc.envs.layouts import Box
 
@@ -196,3 +199,81 @@ def test_gif_of_attempts_is_written_with_many_frames(tmp_path):
     with Image.open(path) as image:
         assert image.format == "GIF" and image.size == (480, 480)
         assert image.n_frames == 14, "a frame every 5 steps and at the start, two attempts"
+
+
+def frames_of(path) -> list[np.ndarray]:
+    with Image.open(path) as image:
+        frames = []
+        for index in range(image.n_frames):
+            image.seek(index)
+            frames.append(np.asarray(image.convert("RGB")))
+    return frames
+
+
+def plain_render(case, success_radius=1.0) -> np.ndarray:
+    env = GoalReachingEnv(layout="empty", success_radius=success_radius, spawn_margin=0.5,
+                          render_mode="rgb_array")
+    env.reset(options={"layout": case.layout, "pose": case.start, "goal": case.goal})
+    picture = env.render()
+    env.close()
+    return picture
+
+
+def has_colour(picture: np.ndarray, colour) -> bool:
+    return bool(np.all(picture == colour, axis=-1).any())
+
+
+def test_gif_frames_are_the_envs_render_captioned_with_set_attempt_step_and_outcome(tmp_path):
+    cases = make_eval_cases("empty", 2, seed=3, max_distance=6.0)
+    outcome = evaluate_student(steer_to_goal, cases, max_steps=90)
+    assert outcome.attempt_success.tolist() == [True, False], "one hit and one miss to show"
+    path = save_attempts_gif(steer_to_goal, {"held-out": cases}, tmp_path / "a.gif", max_steps=90, every=5)
+    frames = frames_of(path)
+    per_attempt = [steps // 5 + 1 + (steps % 5 != 0) for steps in outcome.attempt_steps.tolist()]
+    assert len(frames) == sum(per_attempt)
+    first, last = [0, per_attempt[0]], [per_attempt[0] - 1, len(frames) - 1]
+    band = slice(0, 20)  # the top wall band, where the caption goes
+    for index, case in zip(first, cases):
+        plain = plain_render(case)
+        assert np.array_equal(frames[index][band.stop:], plain[band.stop:]), "the arena is the env's render"
+        assert not np.array_equal(frames[index][band], plain[band]), "the caption is written on the frame"
+    assert not np.array_equal(frames[first[0]][band], frames[first[1]][band]), "attempts are numbered"
+    assert not np.array_equal(frames[1][band], frames[2][band]), "the step counts up"
+    assert has_colour(frames[last[0]][band], HIT) and not has_colour(frames[last[0]][band], MISS)
+    assert has_colour(frames[last[1]][band], MISS) and not has_colour(frames[last[1]][band], HIT)
+    assert not has_colour(frames[first[0]][band], HIT) and not has_colour(frames[first[0]][band], MISS)
+
+
+def test_frames_draw_the_car_larger_than_life_and_the_goal_disc_at_the_success_radius():
+    case = make_eval_cases("empty", 1, seed=3)[0]
+    pixels_per_metre = 480 / 24
+    car_area = 0.46 * 0.30 * pixels_per_metre**2
+    narrow, wide = plain_render(case, success_radius=1.0), plain_render(case, success_radius=2.0)
+    assert np.all(narrow == CAR, axis=-1).sum() >= 4 * car_area, "at least twice as long and wide"
+    disc = [np.all(picture == GOAL_FILL, axis=-1).sum() for picture in (narrow, wide)]
+    assert 0.5 * math.pi * pixels_per_metre**2 <= disc[0] <= math.pi * pixels_per_metre**2
+    assert disc[1] > 3.5 * disc[0], "the disc grows with the success radius"
+
+
+@pytest.mark.parametrize("name, message", [
+    ("attempts.txt", "end in .gif"), ("missing/attempts.gif", "does not exist"), ("folder.gif", "is a folder"),
+])
+def test_a_gif_path_that_cannot_be_written_is_refused_before_any_attempt_runs(tmp_path, name, message):
+    calls = []
+
+    def counting(td: TensorDict) -> TensorDict:
+        calls.append(len(td))
+        return idle(td)
+
+    (tmp_path / "folder.gif").mkdir()
+    cases = make_eval_cases("empty", 1, seed=0)
+    with pytest.raises(ValueError, match=message):
+        save_attempts_gif(counting, cases, tmp_path / name, max_steps=5)
+    assert calls == []
+
+
+def test_cases_drawn_with_the_smallest_margin_can_start_close_to_a_wall():
+    cases = make_eval_cases("racetrack", 10, seed=0, margin=0.5)
+    assert any(layouts.clearance(case.layout, *case.start[:2]) < 1.0 for case in cases)
+    result = evaluate_student(idle, cases, max_steps=2)
+    np.testing.assert_allclose(result.attempt_distance, [case.distance for case in cases], atol=1e-2)

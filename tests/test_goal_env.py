@@ -63,3 +63,32 @@ def test_bad_goals_are_refused(goal):
 def test_bad_arguments_are_named(kwargs, name):
     with pytest.raises(ValueError, match=name):
         GoalReachingEnv(**kwargs)
+
+
+@pytest.mark.parametrize("goal", [(5.0, 5.0), (5.5, 5.5), (11.5, 0.0)])
+def test_a_goal_inside_a_box_or_outside_the_walls_is_refused(goal):
+    env = GoalReachingEnv(layout="empty")
+    with pytest.raises(ValueError, match="not in the free space"):
+        env.reset(seed=0, options={"layout": [(5.0, 5.0, 1.0, 1.0)], "goal": goal, "pose": (0.0, 0.0, 0.0)})
+    env.close()
+
+
+@pytest.mark.parametrize("name", ["success_radius", "success_reward", "failure_reward"])
+def test_a_string_number_is_a_clear_error(name):
+    with pytest.raises(ValueError, match=f"{name} must be a number"):
+        GoalReachingEnv(**{name: "1.0"})
+
+
+def test_stepping_a_finished_episode_raises():
+    env = GoalReachingEnv(layout="empty", max_steps=3)
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0), "goal": (0.5, 0.0)})
+    assert env.step([0.0, 0.0])[2]  # terminated
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step([0.0, 0.0])
+    env.reset(seed=0, options={"pose": (0.0, 0.0, 0.0), "goal": (8.0, 8.0)})
+    for _ in range(3):
+        _, _, terminated, truncated, _ = env.step([0.0, 0.0])
+    assert truncated and not terminated
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step([0.0, 0.0])
+    env.close()

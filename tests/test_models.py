@@ -5,7 +5,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkConfig, car_frame_features, max_pool_map, make_action_spec, make_actor, make_critic
+from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkSpec, car_frame_features, max_pool_map, make_action_spec, make_actor, make_critic
 
 LOW = torch.tensor([0.0, -0.6])
 HIGH = torch.tensor([1.0, 0.6])
@@ -115,20 +115,20 @@ def test_action_spec_is_the_box():
 @pytest.mark.parametrize(
     "kwargs",
     [
-        dict(conv_channels=(16, 32), kernel_sizes=(8,), strides=(4, 2)),
-        dict(conv_channels=(), kernel_sizes=(), strides=()),
-        dict(conv_channels=(16, 0), kernel_sizes=(8, 4), strides=(4, 2)),
-        dict(conv_channels=[16], kernel_sizes=(8,), strides=(4,)),
+        dict(conv_channels=(16, 32), kernels=(8,), strides=(4, 2)),
+        dict(conv_channels=(), kernels=(), strides=()),
+        dict(conv_channels=(16, 0), kernels=(8, 4), strides=(4, 2)),
+        dict(conv_channels=[16], kernels=(8,), strides=(4,)),
     ],
 )
 def test_bad_network_config_raises(kwargs):
-    with pytest.raises(ValueError, match="NetworkConfig"):
-        NetworkConfig(state_hidden=64, head_hidden=(128,), **kwargs)
+    with pytest.raises(ValueError, match="NetworkSpec"):
+        NetworkSpec(state_hidden=64, head=(128,), **kwargs)
 
 
 def test_conv_stack_larger_than_the_map_raises():
-    network = NetworkConfig(
-        conv_channels=(8, 8, 8), kernel_sizes=(8, 8, 8), strides=(4, 4, 4), state_hidden=8, head_hidden=(8,)
+    network = NetworkSpec(
+        conv_channels=(8, 8, 8), kernels=(8, 8, 8), strides=(4, 4, 4), state_hidden=8, head=(8,)
     )
     with pytest.raises(ValueError, match="do not fit"):
         make_actor(state_dim=7, map_channels=2, network=network)
@@ -160,7 +160,7 @@ def test_car_frame_features_turn_with_the_car():
 
 
 def test_car_frame_and_map_pool_options_build_working_networks():
-    network = replace(LIGHT, map_pool=3, kernel_sizes=(5, 3), strides=(2, 2), car_frame=True)
+    network = replace(LIGHT, map_pool=3, kernels=(5, 3), strides=(2, 2), car_frame=True)
     assert network.map_output_size() == 5
     generator = torch.Generator().manual_seed(4)
     state, occupancy = observation((6,), 9, 3, generator)
@@ -186,10 +186,10 @@ def test_map_pool_keeps_every_occupied_pixel():
 
 @pytest.mark.parametrize("kwargs", [dict(map_pool=0), dict(car_frame=1)])
 def test_bad_network_options_raise(kwargs):
-    with pytest.raises(ValueError, match="NetworkConfig"):
+    with pytest.raises(ValueError, match="NetworkSpec"):
         replace(LIGHT, **kwargs)
 
 
 def test_map_pool_must_divide_the_map():
     with pytest.raises(ValueError, match="map_pool"):
-        replace(LIGHT, map_pool=4, kernel_sizes=(3, 3), strides=(1, 1)).map_output_size()
+        replace(LIGHT, map_pool=4, kernels=(3, 3), strides=(1, 1)).map_output_size()

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pybullet as p
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -42,77 +43,119 @@ options = st.one_of(
 )
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-_CACHE = {}
 
 
-def cached(name, make):
-    if name not in _CACHE:
-        _CACHE[name] = make()
-    return _CACHE[name]
+def valid_action(action) -> bool:
+    """The documented contract, written independently of the code: two finite real numbers."""
+    if action is None or isinstance(action, str):
+        return False
+    array = np.asarray(action, dtype=object)
+    if array.shape != (2,):
+        return False
+    return all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+               and math.isfinite(v) for v in array.tolist())
 
 
 def assert_alive(world):
     assert p.isConnected(physicsClientId=world.client)
 
 
-def attempt(call):
-    """Run ``call``; only ValueError is a documented error."""
-    try:
-        call()
-        return True
-    except ValueError:
-        return False
+def valid_seed(seed) -> bool:
+    return seed is None or seed >= 0
+
+
+def step_as_documented(step, action, snapshot):
+    """A valid action steps; an invalid one raises ValueError and changes nothing."""
+    if valid_action(action):
+        return step(action)
+    before = snapshot()
+    with pytest.raises(ValueError):
+        step(action)
+    after = snapshot()
+    assert all(np.array_equal(a, b) for a, b in zip(before, after)), "a refused action changed the state"
+    return None
+
+
+def yaw_of(quaternion) -> float:
+    x, y, z, w = quaternion
+    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 @SETTINGS
 @given(seed=seeds, opts=options, steps=st.lists(actions, max_size=6))
 def test_world_survives_anything(seed, opts, steps):
-    world = cached("world", lambda: CarWorld(seed=0))
-    world_options = None if opts is None else {k: v for k, v in opts.items() if k != "goal"}
-    attempt(lambda: world.reset(seed=seed, options=world_options))
-    for action in steps:
-        attempt(lambda: world.step(action))
-    assert_alive(world)
-    observation = {"state": world.state(), "occupancy": world.occupancy()}
-    state = observation["state"]
-    assert np.all(np.isfinite(state))
-    clipped = teacher_space()
-    assert clipped["occupancy"].contains(observation["occupancy"])
-    assert abs(state[2]) <= 1 and abs(state[3]) <= 1 and abs(state[4]) <= 1
+    world = CarWorld(seed=0)
+    try:
+        world_options = None if opts is None else {k: v for k, v in opts.items() if k != "goal"}
+        if valid_seed(seed) and world_options is None:
+            world.reset(seed=seed)
+        else:
+            try:
+                world.reset(seed=seed, options=world_options)
+            except ValueError:
+                world.reset(seed=0)
+        for action in steps:
+            step_as_documented(world.step, action, lambda: (world.state(), world.occupancy()))
+        assert_alive(world)
+        state = world.state()
+        position, orientation = p.getBasePositionAndOrientation(world.car.body, physicsClientId=world.client)
+        assert np.allclose(state[:2], position[:2], atol=1e-5), "state x, y is not the car's position"
+        assert math.isclose(state[4] * math.pi, yaw_of(orientation), abs_tol=1e-4), "state yaw is not the car's"
+        assert max(abs(state[0]), abs(state[1])) < 11.0, "the car left the arena"
+        assert teacher_space()["occupancy"].contains(world.occupancy())
+    finally:
+        world.close()
 
 
 @SETTINGS
 @given(seed=seeds, opts=options, steps=st.lists(actions, max_size=6))
 def test_goal_env_survives_anything(seed, opts, steps):
-    env = cached("goal_env", lambda: GoalReachingEnv(max_steps=5))
-    if not attempt(lambda: env.reset(seed=seed, options=opts)):
-        env.reset(seed=0)
-    for action in steps:
-        result = []
-        if attempt(lambda: result.append(env.step(action))):
-            observation, reward, terminated, truncated, _ = result[0]
-            assert env.observation_space.contains(observation)
-            assert reward in (0.0, 5.0)
-            if terminated or truncated:
-                env.reset()
-    assert_alive(env.world)
+    env = GoalReachingEnv(max_steps=5)
+    try:
+        if valid_seed(seed) and opts is None:
+            env.reset(seed=seed)
+        else:
+            try:
+                env.reset(seed=seed, options=opts)
+            except ValueError:
+                env.reset(seed=0)
+        for action in steps:
+            result = step_as_documented(env.step, action, lambda: (env.world.state(),))
+            if result is not None:
+                observation, reward, terminated, truncated, info = result
+                assert env.observation_space.contains(observation)
+                assert reward == (5.0 if terminated else 0.0) and info["success"] == terminated
+                if terminated or truncated:
+                    env.reset()
+        assert_alive(env.world)
+    finally:
+        env.close()
 
 
 @SETTINGS
 @given(seed=seeds, steps=st.lists(actions, max_size=25))
 def test_teacher_student_game_survives_anything(seed, steps):
-    game = cached("game", lambda: teacher_student_v0.env(teacher_steps=3, student_steps=3,
-                                                        goals_per_teacher=1, n_teachers=2))
-    if not attempt(lambda: game.reset(seed=seed)):
-        game.reset(seed=0)
-    for action in steps:
-        if not game.agents:
-            game.reset()
-        agent = game.agent_selection
-        done = game.terminations[agent] or game.truncations[agent]
-        attempt(lambda: game.step(None if done else action))
-        for name in game.agents:
-            observation = game.observe(name)
-            assert game.observation_space(name).contains(observation), name
-        assert all(math.isfinite(v) for v in game.rewards.values())
-    assert_alive(game.unwrapped.world)
+    game = teacher_student_v0.env(teacher_steps=3, student_steps=3, goals_per_teacher=1, n_teachers=2)
+    try:
+        if valid_seed(seed):
+            game.reset(seed=seed)
+        else:
+            with pytest.raises(ValueError):
+                game.reset(seed=seed)
+            game.reset(seed=0)
+        for action in steps:
+            if not game.agents:
+                game.reset()
+            agent = game.agent_selection
+            if game.terminations[agent] or game.truncations[agent]:
+                game.step(None)
+                continue
+            step_as_documented(game.step, action,
+                               lambda: (game.unwrapped.world.state(), np.array(game.agent_selection)))
+            for name in game.agents:
+                observation = game.observe(name)
+                assert game.observation_space(name).contains(observation), name
+            assert all(math.isfinite(v) for v in game.rewards.values())
+        assert_alive(game.unwrapped.world)
+    finally:
+        game.close()

@@ -1,7 +1,9 @@
-"""Checkpoints and exact resume: SIGKILL and SIGINT mid-run, corrupt and missing checkpoints."""
+"""Checkpoints and exact resume: SIGKILL and SIGINT mid-run, one writer at a time, finished and
+extended runs, corrupt and missing checkpoints, edited configs."""
 
 import csv
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -43,24 +45,52 @@ def wait_for_checkpoint(out, episode, process, timeout=240):
         time.sleep(0.02)
 
 
-def resume(out):
-    result = subprocess.run([sys.executable, "-m", "amtc.train", "--resume", str(out)],
+def resume(out, *extension):
+    result = subprocess.run([sys.executable, "-m", "amtc.train", "--resume", str(out), *extension],
                             cwd=REPO, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-3000:]
+    return result.stderr
+
+
+def folder_bytes(out):
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
-def uninterrupted(tmp_path_factory):
+def whole_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "whole"
     _, finished = train(load_config("smoke", OVERRIDES), out)
     assert finished
-    return rows(out)
+    return out
 
 
-def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterrupted, tmp_path):
+@pytest.fixture(scope="module")
+def uninterrupted(whole_run):
+    return rows(whole_run)
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "short"
+    train(load_config("smoke", ["episodes=1"]), out)
+    return out
+
+
+@pytest.fixture
+def short_copy(short_run, tmp_path):
+    """A copy of a finished one-episode run, for a test to damage."""
+    return Path(shutil.copytree(short_run, tmp_path / "run"))
+
+
+def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterrupted, tmp_path, capsys):
+    """A second process on the folder is refused while the first runs (naming its pid); once the
+    first is killed, the lock is gone with it and the run resumes exactly."""
     out = tmp_path / "killed"
     process = start_run(out)
     wait_for_checkpoint(out, 2, process)
+    assert main(["--resume", str(out)]) == 2
+    assert f"in use by another training process (pid {process.pid})" in capsys.readouterr().err
+    assert main(["--config", "smoke", "--out", str(out)]) == 2
     process.send_signal(signal.SIGKILL)
     process.wait()
     assert len(rows(out)) < len(uninterrupted)
@@ -87,32 +117,75 @@ def test_sigint_saves_a_checkpoint_and_exits_cleanly_then_resumes_exactly(uninte
     assert rows(out) == uninterrupted
 
 
-def test_resume_refuses_a_corrupt_checkpoint_and_keeps_it(tmp_path, capsys):
+def test_resuming_a_finished_run_changes_nothing(whole_run, capsys):
+    """Also what a SIGKILL between the final checkpoint and the exit leaves: the final
+    checkpoint records that the run finished."""
+    before = folder_bytes(whole_run)
+    assert main(["--resume", str(whole_run)]) == 0
+    assert folder_bytes(whole_run) == before
+
+
+def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(uninterrupted, tmp_path):
+    """A finished 4-episode run, its newest checkpoint torn in half, extended to 6 episodes: it
+    continues from the older checkpoint and gives the metrics of the uninterrupted 6-episode run."""
     out = tmp_path / "run"
-    train(load_config("smoke", ["episodes=1"]), out)
-    newest = max((out / "checkpoints").glob("episode_*.pt"))
-    newest.write_bytes(b"not a checkpoint")
-    metrics = (out / "metrics.csv").read_bytes()
+    train(load_config("smoke", ["episodes=4"]), out)
+    (_, older), (_, newest) = sorted((int(p.stem.split("_")[1]), p) for p in (out / "checkpoints").glob("*.pt"))
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
+    log = resume(out, "episodes=6")
+    assert f"skipping checkpoint {newest}" in log and older.name in log
+    assert rows(out) == uninterrupted
+    assert (newest.parent / (newest.name + ".corrupt")).is_file()
+    assert yaml.safe_load((out / "config.yaml").read_text())["episodes"] == 6
+
+
+def test_resume_refuses_corrupt_checkpoints_and_keeps_them(short_copy, capsys):
+    out = short_copy
+    for checkpoint in (out / "checkpoints").glob("episode_*.pt"):
+        checkpoint.write_bytes(b"not a checkpoint")
+    before = folder_bytes(out)
     assert main(["--resume", str(out)]) == 2
-    assert "corrupt" in capsys.readouterr().err
-    assert newest.read_bytes() == b"not a checkpoint"
-    assert (out / "metrics.csv").read_bytes() == metrics
+    assert "no intact checkpoint" in capsys.readouterr().err
+    assert folder_bytes(out) == before
 
 
-def test_resume_without_a_checkpoint_or_run_is_an_error(tmp_path, capsys):
-    out = tmp_path / "run"
-    train(load_config("smoke", ["episodes=1"]), out)
-    for checkpoint in (out / "checkpoints").glob("*.pt"):
+def test_a_run_without_a_checkpoint_can_be_started_again(short_copy, tmp_path, capsys):
+    """What a failure (or SIGKILL) before the first checkpoint leaves: resume says how to start
+    again, and the same command does."""
+    out = short_copy
+    for checkpoint in (out / "checkpoints").iterdir():
         checkpoint.unlink()
     assert main(["--resume", str(out)]) == 2
-    assert "no checkpoint" in capsys.readouterr().err
+    assert "holds no checkpoint" in capsys.readouterr().err
+    assert main(["--config", "smoke", "episodes=1", "--out", str(out)]) == 0
+    assert [row["episode"] for row in rows(out)] == ["1"]
     assert main(["--resume", str(tmp_path / "nothing")]) == 2
     assert "not found" in capsys.readouterr().err
 
 
-def test_resume_refuses_a_config_of_another_version(tmp_path, capsys):
-    out = tmp_path / "run"
-    train(load_config("smoke", ["episodes=1"]), out)
+def test_resume_refuses_an_edited_config_naming_the_keys(short_copy, capsys):
+    out = short_copy
+    saved = yaml.safe_load((out / "config.yaml").read_text())
+    for edits in ({"seed": 7}, {"td3.lr": 0.001}, {"td3.buffer_size": 500},
+                  {"game.curriculum": "none", "bc.weight": 0.0}):
+        edited = yaml.safe_load((out / "config.yaml").read_text())
+        for key, value in edits.items():
+            section, _, name = key.rpartition(".")
+            (edited[section] if section else edited)[name] = value
+        (out / "config.yaml").write_text(yaml.safe_dump(edited))
+        before = folder_bytes(out)
+        assert main(["--resume", str(out)]) == 2
+        error = capsys.readouterr().err
+        assert all(f"{key} (" in error for key in edits) and "Traceback" not in error, error
+        assert folder_bytes(out) == before
+        (out / "config.yaml").write_text(yaml.safe_dump(saved))
+    (out / "config.yaml").write_text(yaml.safe_dump({**saved, "episodes": 2}))  # the one edit allowed
+    assert main(["--resume", str(out)]) == 0
+    assert int(rows(out)[-1]["episode"]) >= 2
+
+
+def test_resume_refuses_a_config_of_another_version(short_copy, capsys):
+    out = short_copy
     config = yaml.safe_load((out / "config.yaml").read_text())
     config["version"] = 99
     (out / "config.yaml").write_text(yaml.safe_dump(config))
@@ -120,7 +193,15 @@ def test_resume_refuses_a_config_of_another_version(tmp_path, capsys):
     assert "version" in capsys.readouterr().err
 
 
-def test_resume_takes_no_overrides(tmp_path, capsys):
-    assert main(["--resume", str(tmp_path), "td3.lr=1.0"]) == 2
-    assert "--resume takes only the run folder" in capsys.readouterr().err
+def test_resume_takes_no_overrides_but_episodes(tmp_path, capsys):
+    for overrides in (["td3.lr=1.0"], ["episodes=8", "seed=1"], ["episodes=many"]):
+        assert main(["--resume", str(tmp_path), *overrides]) == 2
+        assert "--resume takes the run folder and at most episodes=N" in capsys.readouterr().err
     assert not os.listdir(tmp_path)
+
+
+def test_an_extension_must_extend(whole_run, capsys):
+    before = folder_bytes(whole_run)
+    assert main(["--resume", str(whole_run), "episodes=3"]) == 2
+    assert "episodes=3 does not extend the run" in capsys.readouterr().err
+    assert folder_bytes(whole_run) == before

@@ -1,15 +1,24 @@
-"""The run folder: never overwrites a run, metrics rows survive reopen/truncation, atomic writes."""
+"""The run folder: never overwrites a run, one writer at a time, metrics rows survive
+reopen/truncation, atomic checksummed writes, stale temp files removed."""
 
+import errno
+import io
 import math
 import os
+import signal
+import subprocess
+import sys
 
 import pytest
 import torch
 
+import amtc.experiment.files as files_module
 import amtc.experiment.run_dir as run_dir_module
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import METRIC_COLUMNS, MetricsWriter, RunDir, metric_columns
-from amtc.experiment.files import atomic_torch_save, atomic_write_bytes
+from amtc.experiment.run_dir import (METRIC_COLUMNS, MetricsWriter, RunDir, RunExistsError, RunLock,
+                                     RunLockedError, metric_columns)
+from amtc.experiment.files import (ChecksumError, WriteError, atomic_torch_save, atomic_torch_save_checksummed,
+                                   atomic_write_bytes, verify_checksum)
 
 
 def _config(n_teachers=2):
@@ -35,6 +44,7 @@ def test_create_writes_config_and_open_reads_it_back(tmp_path):
     run = RunDir.create(tmp_path / "run", config)
     assert run.config_path.is_file() and run.checkpoints.is_dir() and run.tensorboard.is_dir()
     assert run.metrics.columns == metric_columns(2)
+    run.close()
     reopened = RunDir.open(tmp_path / "run")
     assert reopened.config == config
 
@@ -43,6 +53,8 @@ def test_create_refuses_an_existing_run_and_leaves_it_untouched(tmp_path):
     path = tmp_path / "run"
     run = RunDir.create(path, _config())
     run.metrics.append(_row(run.metrics.columns, 1))
+    atomic_torch_save_checksummed({"episode": 1}, run.checkpoint_path(1))
+    run.close()
     before = {p.name: p.read_bytes() for p in path.iterdir() if p.is_file()}
     with pytest.raises(FileExistsError, match="--resume"):
         RunDir.create(path, load_config("smoke"))
@@ -71,6 +83,7 @@ def test_open_names_what_is_missing(tmp_path):
 
 def test_metrics_rows_read_back_and_header_is_written_once(tmp_path):
     run = RunDir.create(tmp_path / "run", _config())
+    run.close()
     columns = run.metrics.columns
     first = _row(columns, 10, 0.1)
     first["racetrack_success_rate"] = None
@@ -157,3 +170,170 @@ def test_checkpoint_paths_and_latest(tmp_path):
     (run.checkpoints / "notes.txt").write_text("x")
     episode, path = run.latest_checkpoint()
     assert episode == 100 and torch.load(path)["episode"] == 100
+
+
+def test_a_second_writer_is_refused_naming_the_holders_pid(tmp_path):
+    run = RunDir.create(tmp_path / "run", _config())
+    for attempt in (lambda: RunDir.open(tmp_path / "run"), lambda: RunDir.create(tmp_path / "run", _config())):
+        with pytest.raises(RunLockedError, match=f"pid {os.getpid()}"):
+            attempt()
+    assert RunDir.open(tmp_path / "run", read_only=True).config == run.config  # readers need no lock
+    run.close()
+    RunDir.open(tmp_path / "run").close()
+
+
+def test_two_new_runs_at_once_cannot_both_create_the_folder(tmp_path):
+    """The first creator holds the lock from before its checks until it is done; the second,
+    arriving between the first's checks and its config, must not write a config of its own."""
+    path = tmp_path / "run"
+    path.mkdir()
+    first = RunLock(path)
+    with pytest.raises(RunLockedError):
+        RunDir.create(path, _config())
+    assert not (path / "config.yaml").exists()
+    first.release()
+    RunDir.create(path, _config()).close()
+
+
+def test_the_lock_dies_with_its_process(tmp_path):
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from pathlib import Path; "
+         "from amtc.experiment.run_dir import RunLock; lock = RunLock(Path(sys.argv[1])); "
+         "print('locked', flush=True); time.sleep(60)", str(tmp_path)],
+        stdout=subprocess.PIPE, text=True,
+    )
+    assert holder.stdout.readline().strip() == "locked"
+    with pytest.raises(RunLockedError, match=f"pid {holder.pid}"):
+        RunLock(tmp_path)
+    holder.send_signal(signal.SIGKILL)
+    holder.wait()
+    RunLock(tmp_path).release()
+
+
+def test_leftover_checkpoints_of_another_run_are_never_mixed_with_a_new_one(tmp_path):
+    path = tmp_path / "run"
+    (path / "checkpoints").mkdir(parents=True)
+    atomic_torch_save_checksummed({"episode": 4}, path / "checkpoints" / "episode_00000004.pt")
+    before = sorted(p.name for p in (path / "checkpoints").iterdir())
+    with pytest.raises(RunExistsError, match="checkpoints of an earlier run"):
+        RunDir.create(path, _config())
+    assert sorted(p.name for p in (path / "checkpoints").iterdir()) == before
+    assert not (path / "config.yaml").exists()
+
+
+def test_a_folder_whose_run_ended_before_its_first_checkpoint_can_be_started_again(tmp_path):
+    path = tmp_path / "run"
+    run = RunDir.create(path, _config(n_teachers=1))
+    run.metrics.append(_row(run.metrics.columns, 1))
+    (run.tensorboard / "events.out.tfevents.1.host").write_bytes(b"old events")
+    run.close()
+    again = RunDir.create(path, _config(n_teachers=2))
+    assert again.metrics.rows() == [] and again.metrics.columns == metric_columns(2)
+    assert RunDir.open(path, read_only=True).config == _config(n_teachers=2)
+    assert not list(again.tensorboard.iterdir())
+    again.close()
+
+
+def test_checkpoints_are_ordered_by_episode_number_not_by_name(tmp_path):
+    run = RunDir.create(tmp_path / "run", _config())
+    for episode in (99_999_999, 100_000_000, 5):
+        atomic_torch_save({"episode": episode}, run.checkpoint_path(episode))
+    assert [episode for episode, _ in run.checkpoint_files()] == [5, 99_999_999, 100_000_000]
+    assert run.latest_checkpoint()[0] == 100_000_000
+    run.close()
+
+
+def test_temp_files_of_interrupted_writes_are_deleted_when_the_run_is_opened(tmp_path):
+    path = tmp_path / "run"
+    run = RunDir.create(path, _config())
+    atomic_torch_save_checksummed({"episode": 1}, run.checkpoint_path(1))
+    run.close()
+    stale = [run.checkpoints / ".episode_00000002.pt.k3j4h5g6.tmp", run.checkpoints / ".episode_00000002.pt.ab12cd34.tmp",
+             run.checkpoints / "episode_00000002.pt.sha256", path / ".metrics.csv.x1y2z3w4.tmp"]
+    for file in stale:
+        file.write_bytes(b"x" * 1000)
+    unrelated = path / ".notes.txt.tmp"
+    unrelated.write_bytes(b"mine")
+    RunDir.open(path).close()
+    assert not any(file.exists() for file in stale)
+    assert unrelated.exists()
+    assert sorted(p.name for p in run.checkpoints.iterdir()) == ["episode_00000001.pt", "episode_00000001.pt.sha256"]
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_run_files_take_the_mode_the_umask_allows(tmp_path, umask):
+    previous = os.umask(umask)
+    try:
+        atomic_write_bytes(tmp_path / "a.txt", b"x")
+        atomic_torch_save_checksummed({"w": 1}, tmp_path / "b.pt")
+    finally:
+        os.umask(previous)
+    for name in ("a.txt", "b.pt", "b.pt.sha256"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~umask, name
+
+
+def test_a_checksum_catches_a_flipped_bit_and_a_missing_checksum_file(tmp_path):
+    path = tmp_path / "ckpt.pt"
+    atomic_torch_save_checksummed({"w": torch.arange(1000)}, path)
+    verify_checksum(path)
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    path.write_bytes(bytes(data))
+    with pytest.raises(ChecksumError, match="ckpt.pt does not match its checksum"):
+        verify_checksum(path)
+    (tmp_path / "ckpt.pt.sha256").unlink()
+    with pytest.raises(ChecksumError, match="no readable checksum file ckpt.pt.sha256"):
+        verify_checksum(path)
+
+
+class _FullDisk(io.RawIOBase):
+    """A temp file on a disk that fills up after ``room`` bytes."""
+
+    def __init__(self, file, room):
+        self.file, self.room = file, room
+
+    def write(self, data):
+        if len(data) > self.room:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        self.room -= len(data)
+        return self.file.write(data)
+
+    def flush(self):
+        self.file.flush()
+
+    def fileno(self):
+        return self.file.fileno()
+
+    def close(self):
+        self.file.close()
+
+
+def test_a_full_disk_is_reported_as_such_and_keeps_the_old_file(tmp_path, monkeypatch):
+    """torch reports a failed write as "enforce fail at inline_container.cc"; the error must say
+    the disk is full instead, and the old checkpoint must stay."""
+    path = tmp_path / "ckpt.pt"
+    atomic_torch_save({"w": torch.ones(3)}, path)
+    create_temp = files_module._create_temp
+
+    def on_a_full_disk(target):
+        tmp, handle = create_temp(target)
+        return tmp, _FullDisk(handle, room=4096)
+
+    monkeypatch.setattr(files_module, "_create_temp", on_a_full_disk)
+    for save in (atomic_torch_save, atomic_torch_save_checksummed):
+        with pytest.raises(WriteError, match=f"cannot write {path}: No space left on device"):
+            save({"w": torch.zeros(100_000)}, path)
+        assert torch.equal(torch.load(path)["w"], torch.ones(3))
+        assert sorted(os.listdir(tmp_path)) == ["ckpt.pt"]
+
+
+def test_pruning_keeps_the_newest_checkpoints_by_episode_number(tmp_path):
+    from amtc.experiment.checkpoint import prune_checkpoints
+
+    run = RunDir.create(tmp_path / "run", _config())
+    for episode in (99_999_998, 99_999_999, 100_000_000):
+        atomic_torch_save_checksummed({"episode": episode}, run.checkpoint_path(episode))
+    prune_checkpoints(run, kept=2)
+    assert [episode for episode, _ in run.checkpoint_files()] == [99_999_999, 100_000_000]
+    assert not (run.checkpoints / "episode_99999998.pt.sha256").exists()
+    run.close()

@@ -13,11 +13,15 @@ def test_constant_data_gives_a_zero_width_interval_at_the_value():
     assert (estimate.mean, estimate.low, estimate.high, estimate.n) == (0.5, 0.5, 0.5, 6)
 
 
-def test_interval_contains_the_mean_and_lies_within_the_data():
-    values = [0.1, 0.4, 0.35, 0.8, 0.55]
-    estimate = bootstrap_ci(values)
-    assert estimate.mean == pytest.approx(np.mean(values))
-    assert min(values) <= estimate.low < estimate.mean < estimate.high <= max(values)
+def test_the_95_percent_interval_covers_the_true_mean_about_95_percent_of_the_time():
+    rng = np.random.default_rng(7)
+    covered = 0
+    for trial in range(300):
+        sample = rng.normal(loc=0.4, scale=0.2, size=30)
+        estimate = bootstrap_ci(sample, resamples=2000, seed=trial)
+        assert estimate.mean == pytest.approx(sample.mean())
+        covered += estimate.low <= 0.4 <= estimate.high
+    assert 0.89 <= covered / 300 <= 0.98
 
 
 def test_interval_matches_the_normal_approximation_for_many_values():

@@ -8,7 +8,7 @@ from pettingzoo.test import api_test, render_test, seed_test
 from amtc.envs import observations
 from amtc import teacher_student_v0
 from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
-from amtc.envs.teacher_student_v0 import STUDENT_PHASE, TEACHER_PHASE
+from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 
 SMALL = dict(teacher_steps=8, student_steps=12)
 IDLE = np.zeros(2, dtype=np.float32)
@@ -149,6 +149,8 @@ def test_torchrl_wrapper_specs_and_collector_episode():
         ("teacher_failure_reward", "five"),
         ("goal_offset", (0.8, 0.6)),
         ("goal_offset", 0.7),
+        ("goal_offset", (100.0, 100.0)),
+        ("success_radius", "1.0"),
         ("layout", "maze"),
         ("layout", [(30.0, 0.0)]),
         ("render_mode", "human"),
@@ -191,7 +193,7 @@ def test_rewards_are_per_step_and_accumulate_until_the_agents_turn(make):
     for _ in range(game.teacher_steps + 1):
         game.step(IDLE)
     assert game.rewards == {"teacher_0": -5.0, "student_0": 5.0}
-    assert game.agent_selection == "teacher_0" and game.trial == 1
+    assert game.agent_selection == "teacher_0" and game.infos["teacher_0"]["trial_done"]
     assert game.last()[1] == -5.0
     game.step(IDLE)
     assert game.rewards == {"teacher_0": 0.0, "student_0": 0.0}
@@ -241,7 +243,7 @@ def test_goal_offset_is_added_on_each_axis(make):
 
 def test_failing_student_takes_exactly_student_steps(make):
     game = make(goal_offset=(5.0, 5.0))
-    turns = play(game, idle, seed=0)
+    turns = play(game, idle, seed=1)  # a start 5 m clear of the walls: the offset is not clamped
     first_trial = [(agent, info, rewards) for agent, info, rewards in turns if info.get("trial") == 0]
     student = [(info, rewards) for agent, info, rewards in first_trial if agent == "student_0"]
     assert len(student) == game.student_steps
@@ -276,7 +278,7 @@ def test_all_agents_terminate_together_after_the_last_trial(make):
     while not all(game.terminations.values()):
         assert not any(game.terminations.values()) and not any(game.truncations.values())
         game.step(IDLE)
-    assert game.trial == game.n_trials - 1
+    assert game.infos["student_0"]["trial"] == 1 and game.infos["student_0"]["trial_done"]
     assert not any(game.truncations.values())
     with pytest.raises(ValueError, match="None"):
         game.step(IDLE)
@@ -352,26 +354,30 @@ def test_waiting_agents_see_the_outcome_of_their_own_last_action(make):
     assert np.array_equal(teacher_final["state"][:2], np.float32(game.teacher_path[-1]))
     for _ in range(game.student_steps):
         game.step(DRIVE)
-    assert game.trial == 1 and game.agent_selection == "teacher_0"
+    assert game.infos["student_0"]["trial_done"] and game.agent_selection == "teacher_0"
     student_final = game.observe("student_0")
     assert not np.array_equal(student_final["state"][:2], np.float32(game.start_position))
     assert np.array_equal(game.observe("teacher_0")["state"][:2], np.float32(game.start_position))
 
 
-def test_trainer_properties_follow_the_game(make):
+def test_inspection_properties_follow_the_game(make):
     game = make(goals_per_teacher=2, goal_offset=(5.0, 5.0))
     game.reset(seed=0)
-    assert (game.trial, game.phase, game.teacher_index, game.goal) == (0, TEACHER_PHASE, 0, None)
+    info = game.infos["teacher_0"]
+    assert (info["trial"], info["phase"], info["teacher"], game.goal) == (0, TEACHER_PHASE, 0, None)
     assert game.teacher_path == (game.start_position,) and game.student_path == ()
     for _ in range(game.teacher_steps):
         game.step(DRIVE)
-    assert game.phase == STUDENT_PHASE and len(game.teacher_path) == game.teacher_steps + 1
+    assert game.infos["student_0"]["phase"] == TEACHER_PHASE and game.agent_selection == "student_0"
+    assert len(game.teacher_path) == game.teacher_steps + 1
     assert game.student_path == (game.start_position,)
     game.step(DRIVE)
     assert len(game.student_path) == 2 and game.student_path[0] == game.teacher_path[0]
     for _ in range(game.student_steps - 1):
         game.step(DRIVE)
-    assert (game.trial, game.phase, game.teacher_index, game.goal) == (1, TEACHER_PHASE, 0, None)
+    info = game.infos["student_0"]
+    assert (info["trial"], info["phase"], info["trial_done"], game.goal) == (0, STUDENT_PHASE, True, None)
+    assert game.agent_selection == "teacher_0"
     assert game.student_path == () and game.teacher_path == (game.start_position,)
 
 
@@ -390,7 +396,7 @@ def test_bad_action_raises_and_leaves_the_game_unchanged(make, action):
     after = (game.observe(game.agent_selection), game.agent_selection, game.world.steps)
     assert data_equivalence(before, after, exact=True)
     assert game.infos is infos and game.infos["student_0"]["phase_step"] == 2
-    assert game.agent_selection == "student_0" and game.phase == STUDENT_PHASE
+    assert game.agent_selection == "student_0" and game.infos["student_0"]["phase"] == STUDENT_PHASE
 
 
 def test_out_of_box_actions_are_clipped(make):
@@ -429,7 +435,7 @@ def test_render_draws_both_paths(make):
         game.step(DRIVE)
     for _ in range(20):
         game.step(np.array([1.0, -0.6], dtype=np.float32))
-    assert game.phase == STUDENT_PHASE
+    assert game.agent_selection == "student_0"
     frame = game.render()
     assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
     for colour in (TEACHER_PATH, STUDENT_PATH):
@@ -449,3 +455,27 @@ def test_close_twice_is_safe_and_stops_the_game(make):
     game.close()
     with pytest.raises(RuntimeError):
         game.step(IDLE)
+
+
+def test_an_offset_goal_never_leaves_the_arena(make):
+    game = make(goal_offset=(11.0, 11.0))
+    for seed in range(3):
+        game.reset(seed=seed)
+        for _ in range(game.teacher_steps):
+            game.step(IDLE)
+        assert max(abs(v) for v in game.goal) <= 10.5
+
+
+def test_last_after_the_end_and_a_negative_seed_are_clear_errors():
+    game = teacher_student_v0.env(n_teachers=1, goals_per_teacher=1, **SMALL)
+    with pytest.raises(ValueError, match="seed must be None or a non-negative integer, got -1"):
+        game.reset(seed=-1)
+    game.reset(seed=0)
+    for agent in game.agent_iter():
+        _, _, terminated, truncated, _ = game.last()
+        game.step(None if terminated or truncated else IDLE)
+    with pytest.raises(RuntimeError, match="reset"):
+        game.last()
+    with pytest.raises(RuntimeError, match="reset"):
+        game.unwrapped.last()
+    game.close()

@@ -73,8 +73,8 @@ def test_evaluate_cli_reports_the_last_checkpoint(smoke_run, capsys):
     assert evaluate_main([str(smoke_run)]) == 0
     table = capsys.readouterr().out
     last = read_rows(smoke_run)[-1]
-    train_line = next(line for line in table.splitlines() if line.startswith("| train |"))
-    assert f"| {float(last['success_rate']):.3f} | {float(last['final_distance']):.2f} |" in train_line
+    held_out_line = next(line for line in table.splitlines() if line.startswith("| held-out |"))
+    assert f"| {float(last['success_rate']):.3f} | {float(last['final_distance']):.2f} |" in held_out_line
 
 
 def test_evaluate_cli_names_a_missing_run(tmp_path, capsys):

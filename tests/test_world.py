@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from amtc.envs import raster
@@ -175,7 +176,11 @@ def test_free_space_sampling_never_inside_obstacles():
         ([0.5, np.inf], "finite"),
         ([0.5], "shape"),
         ([[0.5, 0.1]], "shape"),
-        ("fast", "numeric"),
+        ("fast", "real numbers"),
+        (["1", "0"], "real numbers"),
+        ([0.5 + 1j, 0.0], "real numbers"),
+        ([True, False], "real numbers"),
+        ([0.5, None], "real numbers"),
     ],
 )
 def test_bad_actions_raise_and_change_nothing(world, action, message):
@@ -254,3 +259,46 @@ def test_goal_channel_follows_the_goal_and_radius(world):
     assert np.array_equal(first, again)
     again[:] = 0
     assert np.array_equal(world.occupancy(goal=(2.0, -1.0))[2], first)
+
+
+def test_body_count_stays_bounded_when_layouts_vary_box_sizes():
+    world = CarWorld(layout="empty", seed=0)
+    rng = np.random.default_rng(0)
+    counts = []
+    for _ in range(300):
+        side = float(rng.uniform(0.5, 3.0))
+        world.reset(options={"layout": [Box(5.0, 5.0, side, side), Box(-5.0, -5.0, 1.0, side)]})
+        counts.append(p.getNumBodies(physicsClientId=world.client))
+    fixed = [Box(5.0, 5.0, 2.5, 2.5)]
+    world.reset(seed=3, options={"layout": fixed})
+    snap = world.snapshot()
+    first = [world.step(action) is not None and world.state() for action in random_actions(20)]
+    world.restore(snap)
+    again = [world.step(action) is not None and world.state() for action in random_actions(20)]
+    world.close()
+    assert max(counts) <= 7 + 2 + 32  # plane, walls and car; this layout; the spare bodies
+    assert np.array_equal(np.stack(first), np.stack(again))
+
+
+def test_a_damaged_physics_state_is_refused_before_pybullet_reads_it(world):
+    world.reset(seed=1)
+    for action in random_actions(5):
+        world.step(action)
+    state = world.state_dict()
+    before = world.state()
+    damaged = bytearray(state["physics"]["bytes"])
+    damaged[len(damaged) // 2] ^= 0xFF
+    other = CarWorld(seed=0)
+    other_before = other.state()
+    with pytest.raises(ValueError, match="damaged"):
+        other.load_state_dict({**state, "physics": {**state["physics"], "bytes": bytes(damaged)}})
+    assert np.array_equal(other.state(), other_before)
+    other.load_state_dict(state)
+    assert np.array_equal(other.state(), before)
+    other.close()
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "7"])
+def test_a_bad_seed_is_a_clear_error(world, seed):
+    with pytest.raises(ValueError, match="seed must be None or a non-negative integer"):
+        world.reset(seed=seed)

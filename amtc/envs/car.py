@@ -39,12 +39,16 @@ ACTION_HIGH = np.array([1.0, 0.6], dtype=np.float32)
 def check_action(action) -> np.ndarray:
     """The action as float32 [throttle, steer], clipped to the box.
 
-    Finite values outside the box are clipped; NaN, inf or a shape other than (2,) raise.
+    Finite values outside the box are clipped; NaN, inf, a shape other than (2,) or values that
+    are not real numbers (strings, complex numbers, booleans) raise.
     """
     try:
-        array = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
     except (TypeError, ValueError) as error:
         raise ValueError(f"action must be numeric [throttle, steer], got {action!r}") from error
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"action must be real numbers [throttle, steer], got {action!r} ({raw.dtype})")
+    array = raw.astype(np.float64)
     if array.shape != (2,):
         raise ValueError(f"action must have shape (2,) [throttle, steer], got shape {array.shape}")
     if not np.all(np.isfinite(array)):

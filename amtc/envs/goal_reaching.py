@@ -14,24 +14,28 @@ clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
 maps [car, obstacles, goal disc] (see :mod:`amtc.envs.raster`).
 
 ## Rewards
-``success_reward`` (+5) on the step that brings the car within ``success_radius`` of the goal,
-else ``failure_reward`` (0).
+``success_reward`` (+5) on the step that brings the car within ``success_radius`` of the goal
+(:func:`amtc.envs.rules.reached`), else ``failure_reward`` (0).
 
 ## Starting State
 A fresh layout from ``layout`` and the car at rest at a free point, heading uniform in
 [-pi, pi); the goal a free point ``goal_margin`` clear of walls and boxes and farther than
 ``success_radius`` from the start. ``reset(options=...)`` may fix ``goal`` (x, y), ``pose``
-(x, y, yaw) and ``layout`` (boxes).
+(x, y, yaw) and ``layout`` (boxes); a given goal must lie in the free space, strictly outside
+every box and inside the walls (``ValueError`` otherwise).
 
 ## Episode End
-``terminated`` on success; ``truncated`` after ``max_steps`` (375) steps.
+``terminated`` on success; ``truncated`` after ``max_steps`` (375) steps. Stepping a finished
+episode raises ``RuntimeError``: call ``reset()`` first.
 
 ## Info
 ``distance`` (to the goal, m), ``success`` (bool), ``goal`` (x, y).
 
 ## Arguments
 ``layout`` ("random"), ``max_steps`` (375), ``success_radius`` (1.0), ``success_reward`` (5.0),
-``failure_reward`` (0.0), ``goal_margin`` (1.0), ``render_mode`` (None or "rgb_array").
+``failure_reward`` (0.0), ``goal_margin`` (1.0), ``spawn_margin`` (1.0: the clearance a start,
+drawn or given as ``pose``, keeps from walls and boxes; at least 0.5), ``render_mode`` (None or
+"rgb_array").
 
 ## Version History
 - v0: first release.
@@ -47,6 +51,7 @@ import numpy as np
 
 from amtc.envs.layouts import ARENA_HALF
 from amtc.envs.observations import action_space, student_observation, student_space
+from amtc.envs.rules import distance_to_goal, reached
 from amtc.envs.world import CarWorld
 
 
@@ -61,10 +66,15 @@ class GoalReachingEnv(gym.Env):
         success_reward: float = 5.0,
         failure_reward: float = 0.0,
         goal_margin: float = 1.0,
+        spawn_margin: float = 1.0,
         render_mode: str | None = None,
     ):
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+        for name, value in (("success_radius", success_radius), ("success_reward", success_reward),
+                            ("failure_reward", failure_reward)):
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
         if not (math.isfinite(success_radius) and success_radius > 0):
             raise ValueError(f"success_radius must be positive, got {success_radius!r}")
         if not all(math.isfinite(v) for v in (success_reward, failure_reward)):
@@ -73,7 +83,7 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"goal_margin must be in (0, {ARENA_HALF}), got {goal_margin!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.world = CarWorld(layout=layout)
+        self.world = CarWorld(layout=layout, spawn_margin=spawn_margin)
         self.max_steps = max_steps
         self.success_radius = float(success_radius)
         self.success_reward = float(success_reward)
@@ -83,6 +93,7 @@ class GoalReachingEnv(gym.Env):
         self.observation_space = student_space()
         self.action_space = action_space()
         self.goal: tuple[float, float] = (0.0, 0.0)
+        self._ended = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
@@ -92,6 +103,7 @@ class GoalReachingEnv(gym.Env):
         goal = options.pop("goal", None)
         self.world.reset(seed=seed, options=options)
         self.goal = self._goal(goal)
+        self._ended = False
         return self._observation(), self._info()
 
     def _goal(self, goal) -> tuple[float, float]:
@@ -102,8 +114,8 @@ class GoalReachingEnv(gym.Env):
                 raise ValueError(f"goal must be (x, y), got {goal!r}") from error
             if not (math.isfinite(gx) and math.isfinite(gy)):
                 raise ValueError(f"goal must be finite, got {goal!r}")
-            if self.world.clearance(gx, gy) < 0:
-                raise ValueError(f"goal ({gx}, {gy}) is outside the free space")
+            if self.world.clearance(gx, gy) <= 0:
+                raise ValueError(f"goal ({gx}, {gy}) is not in the free space (inside a box or outside the walls)")
             return gx, gy
         start = self.world.position
         for _ in range(1000):
@@ -113,38 +125,41 @@ class GoalReachingEnv(gym.Env):
         raise ValueError("no free goal farther than success_radius from the start was found")
 
     def distance(self) -> float:
-        x, y = self.world.position
-        return math.hypot(x - self.goal[0], y - self.goal[1])
+        return distance_to_goal(self.world.position, self.goal)
 
     def step(self, action):
+        if self._ended:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset() first")
         self.world.step(action)
-        success = self.distance() <= self.success_radius
+        success, _ = reached(self.world.position, self.goal, self.success_radius)
         reward = self.success_reward if success else self.failure_reward
         truncated = not success and self.world.steps >= self.max_steps
+        self._ended = success or truncated
         return self._observation(), reward, success, truncated, self._info()
 
     def _observation(self) -> dict[str, np.ndarray]:
         return student_observation(self.world, self.goal, self.success_radius)
 
     def _info(self) -> dict[str, Any]:
-        distance = self.distance()
+        success, distance = reached(self.world.position, self.goal, self.success_radius)
         return {
             "distance": distance,
-            "success": distance <= self.success_radius,
+            "success": success,
             "goal": np.asarray(self.goal, dtype=np.float32),
         }
 
     def state_dict(self) -> dict:
         """The attempt in progress, world included, for an exact resume."""
-        return {"world": self.world.state_dict(), "goal": self.goal}
+        return {"world": self.world.state_dict(), "goal": self.goal, "ended": self._ended}
 
     def load_state_dict(self, state: dict) -> None:
         self.world.load_state_dict(state["world"])
         self.goal = tuple(state["goal"])
+        self._ended = state["ended"]
 
     def render(self):
         if self.render_mode == "rgb_array":
-            return self.world.render(goal=self.goal)
+            return self.world.render(goal=self.goal, goal_radius=self.success_radius)
         return None
 
     def close(self):

@@ -80,6 +80,11 @@ class RandomLayout:
             raise ValueError(f"size must be in (0, {ARENA_HALF}), got {self.size}")
         if self.gap < 0:
             raise ValueError(f"gap must be >= 0, got {self.gap}")
+        if self.n_boxes > 0 and ARENA_HALF - self.gap - self.size / 2 < 0:
+            raise ValueError(
+                f"gap {self.gap} m (boxes keep it from the walls too) leaves no room for a "
+                f"{self.size} m box in the {2 * ARENA_HALF:g} m arena; lower gap"
+            )
 
     def sample(self, rng: np.random.Generator) -> Layout:
         limit = ARENA_HALF - self.gap - self.size / 2

@@ -4,6 +4,9 @@
   uint8 (2, 75, 75) [car, obstacles].
 - Student: ``state`` float32 (9,), the teacher's seven values then the goal [gx, gy], and
   ``occupancy`` uint8 (3, 75, 75) [car, obstacles, goal disc].
+
+The game's shared formats (one space for every agent) pad these; see
+:mod:`amtc.envs.shared_observations`.
 """
 
 from __future__ import annotations

@@ -1,14 +1,19 @@
-"""Top-down pictures of the arena for people: walls, boxes, paths, start, goal and the car."""
+"""Top-down pictures of the arena for people: walls, boxes, paths, start, goal, the car, captions.
+
+The car is drawn ``CAR_DRAWN_SCALE`` times its size (about 9 x 6 pixels at true size), with a
+white line to its front, so its heading reads at a glance; the goal is a shaded disc of radius
+``goal_radius`` (the success radius) with its centre marked.
+"""
 
 from __future__ import annotations
 
 from typing import Sequence
 
 import numpy as np
-from PIL import Image, ImageDraw
+from PIL import Image, ImageDraw, ImageFont
 
 from amtc.envs.car import Car
-from amtc.envs.layouts import ARENA_HALF, MAP_HALF, Layout
+from amtc.envs.layouts import ARENA_HALF, MAP_HALF, WALL_THICKNESS, Layout
 
 IMAGE_PIXELS = 480
 _SCALE = IMAGE_PIXELS / (2 * MAP_HALF)
@@ -18,9 +23,16 @@ FLOOR = (245, 245, 240)
 OBSTACLE = (120, 120, 130)
 CAR = (200, 30, 30)
 GOAL = (40, 160, 60)
+GOAL_FILL = (205, 235, 205)
 START = (30, 30, 30)
 TEACHER_PATH = (230, 140, 20)
 STUDENT_PATH = (40, 90, 210)
+CAPTION_TEXT = (255, 255, 255)
+
+CAR_DRAWN_SCALE = 2.5
+"""How much larger than life the car is drawn, so that it stays visible in a 480-pixel frame."""
+
+CAPTION_FONT_SIZE = 14
 
 
 def to_pixels(x: float, y: float) -> tuple[float, float]:
@@ -52,7 +64,10 @@ def draw_top_down(
     if goal is not None:
         gx, gy = to_pixels(*goal)
         radius = goal_radius * _SCALE
-        draw.ellipse([gx - radius, gy - radius, gx + radius, gy + radius], outline=GOAL, width=3)
+        draw.ellipse([gx - radius, gy - radius, gx + radius, gy + radius], fill=GOAL_FILL,
+                     outline=GOAL, width=3)
+        draw.line([gx - 5, gy, gx + 5, gy], fill=GOAL, width=2)
+        draw.line([gx, gy - 5, gx, gy + 5], fill=GOAL, width=2)
     for points, colour in paths:
         if len(points) >= 2:
             draw.line([to_pixels(x, y) for x, y in points], fill=colour, width=2)
@@ -61,5 +76,25 @@ def draw_top_down(
         draw.rectangle([sx - 4, sy - 4, sx + 4, sy + 4], outline=START, width=2)
     if car_pose is not None:
         corners = Car.footprint(*car_pose)
-        draw.polygon([to_pixels(x, y) for x, y in corners], fill=CAR)
+        centre = corners.mean(axis=0)
+        drawn = centre + CAR_DRAWN_SCALE * (corners - centre)
+        draw.polygon([to_pixels(x, y) for x, y in drawn], fill=CAR, outline=START)
+        front = (drawn[0] + drawn[1]) / 2
+        draw.line([to_pixels(*centre), to_pixels(*front)], fill=CAPTION_TEXT, width=2)
+    return np.asarray(image, dtype=np.uint8)
+
+
+def draw_caption(
+    picture: np.ndarray, segments: Sequence[tuple[str, tuple[int, int, int]]]
+) -> np.ndarray:
+    """``picture`` with a line of (text, colour) segments written in the top wall band, where it
+    hides nothing of the arena."""
+    image = Image.fromarray(picture)
+    draw = ImageDraw.Draw(image)
+    font = ImageFont.load_default(size=CAPTION_FONT_SIZE)
+    band = WALL_THICKNESS * _SCALE
+    x = 8.0
+    for text, colour in segments:
+        draw.text((x, band / 2), text, fill=colour, font=font, anchor="lm")
+        x += font.getlength(text + "   ")
     return np.asarray(image, dtype=np.uint8)

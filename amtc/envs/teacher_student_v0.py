@@ -11,6 +11,7 @@
 | Action Values      | Box([0, -0.6], [1, 0.6])                                 |
 | Observation Shape  | Dict(state: (7,) / (9,), occupancy: (2,75,75) / (3,75,75)) |
 | Observation Values | state: bounded floats, occupancy: {0, 1}                 |
+| Shared formats     | `observation_format="shared"` / `"shared_flat"`: one space for all |
 
 The adversarial multi-teacher curriculum game (Adversarial Multi-Teacher Curriculum Design with
 Traces, 2023) over one resettable car world (:class:`amtc.envs.world.CarWorld`). Teachers set goals
@@ -49,6 +50,20 @@ A dict per agent (:mod:`amtc.envs.observations`):
 - Student (:func:`~amtc.envs.observations.student_space`): ``state`` float32 (9,), the same seven
   values then the goal ``[gx, gy]``, and ``occupancy`` uint8 (3, 75, 75): [car, obstacles, goal
   disc of radius ``success_radius``].
+
+Libraries that need one space for every agent (Tianshou's ``PettingZooEnv``, SuperSuit, parameter
+sharing) get it with ``observation_format`` (:mod:`amtc.envs.shared_observations`); every agent
+then has an equal space and sees its own observation above, padded:
+
+- ``"shared"``: ``Dict(occupancy uint8 (3, 75, 75), role float32 (N + 1,), state float32 (9,))``.
+  A teacher's ``state[7:9]`` (the goal) and ``occupancy[2]`` (the goal disc) are exactly zero;
+  every other entry is the agent's own observation above. ``role`` is one-hot at the agent's
+  index in ``possible_agents``: ``role[i] = 1`` for ``teacher_i``, ``role[N] = 1`` for the
+  student, all else 0.
+- ``"shared_flat"``: the same values as one float32 ``Box`` of ``3 * 75 * 75 + N + 1 + 9``, in
+  :func:`gymnasium.spaces.flatten` order: ``occupancy`` (channel, row, column), ``role``,
+  ``state``. ``gymnasium.spaces.unflatten(shared_space(N), flat)`` (from
+  :mod:`amtc.envs.shared_observations`) gives the ``Dict`` back.
 
 ``observe(agent)`` is valid for every agent at every turn:
 
@@ -89,7 +104,8 @@ After the student's attempt of the last trial (``N * m`` trials), every agent is
 once, so no agent is ever selected again after it is done. Terminations, not truncations: the
 episode is a fixed number of trials, and its end is the end of the game, not a time limit cut
 short (a trainer bootstraps nothing across it). Each agent then takes one dead step (``None``),
-starting with the student; after the last, ``agents`` is empty.
+starting with the student; after the last, ``agents`` is empty, and ``step()`` or ``last()``
+raises ``RuntimeError`` until ``reset()``.
 
 ### Arguments
 
@@ -98,7 +114,7 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
                        success_radius=1.0, student_success_reward=5.0,
                        student_failure_reward=0.0, teacher_success_reward=-5.0,
                        teacher_failure_reward=5.0, layout="random", goal_offset=None,
-                       render_mode=None)
+                       render_mode=None, observation_format="per_agent")
 ```
 
 - ``n_teachers``: number of teachers N (>= 1).
@@ -111,8 +127,12 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``layout``: passed to :class:`~amtc.envs.world.CarWorld`: ``"random"``, ``"racetrack"``,
   ``"empty"``, a :class:`~amtc.envs.layouts.RandomLayout` or a list of boxes.
 - ``goal_offset``: ``None`` (default) or ``(low, high)``: the goal gets ``+U(low, high)`` m on
-  each axis. The paper's public code hid an offset of ``(0.6, 0.8)``; it is off here.
+  each axis, then is clamped to ``|x|, |y| <= 10.5`` m (0.5 m inside the walls), so no goal
+  lies outside the arena; ``low`` and ``high`` must lie in [-11, 11] m (half the arena). The
+  paper's public code hid an offset of ``(0.6, 0.8)``; it is off here.
 - ``render_mode``: ``None`` or ``"rgb_array"``.
+- ``observation_format``: ``"per_agent"`` (default: each role its own space), ``"shared"`` or
+  ``"shared_flat"`` (one space for every agent; see Observation Space).
 
 Invalid values raise ``ValueError`` naming the argument. ``env()`` wraps ``raw_env()`` in
 PettingZoo's ``OrderEnforcingWrapper`` only: the out-of-bounds wrappers would turn the clipping
@@ -124,7 +144,7 @@ Every agent gets the same info each turn, with the same keys and types from ``re
 They describe the turn just played (after ``reset()``, the first turn to come):
 
 - ``trial`` (int): index of the trial, 0 to ``N * m - 1``.
-- ``phase`` (int): ``0`` (``TEACHER_PHASE``) or ``1`` (``STUDENT_PHASE``).
+- ``phase`` (int): ``0`` (``TEACHER_PHASE``) or ``1`` (``STUDENT_PHASE``), from :mod:`amtc.envs.rules`.
 - ``teacher`` (int): index of the teacher of that trial (``trial // m``).
 - ``goal`` (float32 (2,)): the trial's goal; until the teacher's last step sets it, the trial's
   start position (as in the student's observation).
@@ -134,21 +154,22 @@ They describe the turn just played (after ``reset()``, the first turn to come):
 - ``distance`` (float): the student's final distance to the goal in m (0.0 unless
   ``trial_done``).
 
-### Trainer access
+### Inspection
 
-Public read-only properties of the raw env describe the game now (a fast trainer adapter can
-read them instead of infos): ``trial``, ``phase``, ``teacher_index`` (the teacher of the
-current trial), ``goal`` (``(x, y)``, ``None`` until set), ``start_position``,
-``teacher_path`` and ``student_path`` (tuples of ``(x, y)`` of the current trial, each starting
-at the start position), ``n_trials``, ``teachers`` (the teacher agents' names, in order; the
-student is ``STUDENT``, ``"student_0"``), and ``world`` (the :class:`~amtc.envs.world.CarWorld`). Once
-a trial ends they describe the next one; after the episode's end, the last one.
-``state_dict()`` / ``load_state_dict()`` save and restore the game mid-episode (physics, the
-trial's start snapshot, the world's generator and the episode's bookkeeping) for an exact resume.
+Read-only properties describe the current trial, for drawing and analysis: ``goal`` (``(x, y)``,
+``None`` until its teacher has set it), ``start_position``, and ``teacher_path`` and
+``student_path`` (tuples of ``(x, y)``, each starting at the start position); ``teachers`` lists
+the teacher agents in order, and ``world`` is the :class:`~amtc.envs.world.CarWorld`. Once a
+trial ends they describe the next one; after the episode's end, the last one. Whose turn comes
+next and in which trial is read from the AEC API itself: ``agent_selection`` and the infos of
+the turn just played. ``state_dict()`` / ``load_state_dict()`` save and restore the game
+mid-episode (physics, the trial's start snapshot, the world's generator and the episode's
+bookkeeping) for an exact resume.
 
 ### Version History
 
 * v0: Initial release (amtc 0.1.0).
+* v0: ``observation_format`` added (``"shared"``, ``"shared_flat"``); the default is unchanged.
 """
 
 from __future__ import annotations
@@ -162,21 +183,31 @@ import numpy as np
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
+from amtc.envs.layouts import ARENA_HALF
 from amtc.envs.observations import action_space, student_observation, student_space, teacher_observation, teacher_space
 from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, draw_top_down
+from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE, reached
+from amtc.envs.shared_observations import PER_AGENT, SHARED_FLAT, SharedObservations, check_observation_format
 from amtc.envs.world import CarWorld, resolve_layout
 
 logger = logging.getLogger(__name__)
 
-TEACHER_PHASE = 0
-STUDENT_PHASE = 1
 STUDENT = "student_0"
+GOAL_WALL_MARGIN = 0.5
+"""How far inside the walls a goal moved by ``goal_offset`` is kept (m)."""
 RENDER_MODES = ("rgb_array",)
+
+
+class _OrderEnforcing(wrappers.OrderEnforcingWrapper):
+    """PettingZoo's order-enforcing wrapper, with :meth:`raw_env.last`'s error after the end."""
+
+    def last(self, observe: bool = True):
+        return self.env.last(observe)
 
 
 def env(**kwargs: Any) -> AECEnv:
     """The game wrapped in PettingZoo's order-enforcing wrapper (the usual way to use it)."""
-    return wrappers.OrderEnforcingWrapper(raw_env(**kwargs))
+    return _OrderEnforcing(raw_env(**kwargs))
 
 
 def _positive_int(name: str, value: Any) -> int:
@@ -186,7 +217,7 @@ def _positive_int(name: str, value: Any) -> int:
 
 
 def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool):
+    if isinstance(value, (bool, str, bytes)):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     try:
         number = float(value)
@@ -207,6 +238,9 @@ def _goal_offset(value: Any) -> tuple[float, float] | None:
     low, high = _finite("goal_offset low", low), _finite("goal_offset high", high)
     if low > high:
         raise ValueError(f"goal_offset must have low <= high, got {value!r}")
+    if max(abs(low), abs(high)) > ARENA_HALF:
+        raise ValueError(f"goal_offset bounds must lie in [-{ARENA_HALF}, {ARENA_HALF}] m (half the arena), "
+                         f"got {value!r}")
     return low, high
 
 
@@ -234,6 +268,7 @@ class raw_env(AECEnv):
         layout: Any = "random",
         goal_offset: tuple[float, float] | None = None,
         render_mode: str | None = None,
+        observation_format: str = PER_AGENT,
     ):
         super().__init__()
         self.n_teachers = _positive_int("n_teachers", n_teachers)
@@ -251,6 +286,7 @@ class raw_env(AECEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         self.render_mode = render_mode
+        self.observation_format = check_observation_format(observation_format)
         try:
             resolve_layout(layout)
         except ValueError as error:
@@ -259,10 +295,11 @@ class raw_env(AECEnv):
         self.teachers = [f"teacher_{i}" for i in range(self.n_teachers)]
         self.possible_agents = [*self.teachers, STUDENT]
         self._known_agents = frozenset(self.possible_agents)
-        self.observation_spaces = {
-            agent: (student_space() if agent == STUDENT else teacher_space())
-            for agent in self.possible_agents
-        }
+        self._roles = {agent: index for index, agent in enumerate(self.possible_agents)}
+        self._shared = None
+        if self.observation_format != PER_AGENT:
+            self._shared = SharedObservations(self.n_teachers, flat=self.observation_format == SHARED_FLAT)
+        self.observation_spaces = {agent: self._space_for(agent) for agent in self.possible_agents}
         self.action_spaces = {agent: action_space() for agent in self.possible_agents}
         self.agents: list[str] = []
         self.world = CarWorld(layout=layout)
@@ -272,34 +309,16 @@ class raw_env(AECEnv):
     def observation_space(self, agent: str):
         return self.observation_spaces[agent]
 
+    def _space_for(self, agent: str):
+        """The agent's observation space in the chosen format."""
+        if self._shared is not None:
+            return self._shared.space()
+        return student_space() if agent == STUDENT else teacher_space()
+
     def action_space(self, agent: str):
         return self.action_spaces[agent]
 
-    # Trainer access --------------------------------------------------------------------------
-
-    @property
-    def n_trials(self) -> int:
-        """Trials per episode: ``n_teachers * goals_per_teacher``."""
-        return self.n_teachers * self.goals_per_teacher
-
-    @property
-    def trial(self) -> int:
-        return self._trial
-
-    @property
-    def phase(self) -> int:
-        """``TEACHER_PHASE`` (0) or ``STUDENT_PHASE`` (1)."""
-        return self._phase
-
-    @property
-    def teacher_index(self) -> int:
-        """Index of the teacher who sets the current trial's goal."""
-        return self._teacher_index
-
-    @property
-    def phase_step(self) -> int:
-        """Steps taken in the current phase: 0 on the acting agent's first turn of a trial."""
-        return self._phase_step
+    # Inspection: the current trial, for drawing and analysis -------------------------------
 
     @property
     def goal(self) -> tuple[float, float] | None:
@@ -325,6 +344,12 @@ class raw_env(AECEnv):
         return ()
 
     # Episode ---------------------------------------------------------------------------------
+
+    def last(self, observe: bool = True):
+        """PettingZoo's ``last()``; after the episode's last dead step, a ``RuntimeError``."""
+        if not self.agents:
+            raise RuntimeError("every agent is done: call reset() to play again")
+        return super().last(observe)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         self.world.reset(seed=seed)
@@ -377,7 +402,8 @@ class raw_env(AECEnv):
         x, y = self.world.position
         if self.goal_offset is not None:
             dx, dy = self.world.rng.uniform(*self.goal_offset, size=2)
-            x, y = x + float(dx), y + float(dy)
+            limit = ARENA_HALF - GOAL_WALL_MARGIN
+            x, y = min(max(x + float(dx), -limit), limit), min(max(y + float(dy), -limit), limit)
         self._goal = (x, y)
         info = self._turn_info()
         self.world.restore(self._start)
@@ -388,10 +414,7 @@ class raw_env(AECEnv):
 
     def _student_moved(self) -> dict[str, Any]:
         """After a student's step: end the trial on success or when its steps run out."""
-        x, y = self.world.position
-        gx, gy = self._goal
-        distance = math.hypot(x - gx, y - gy)
-        success = distance <= self.success_radius
+        success, distance = reached(self.world.position, self._goal, self.success_radius)
         if not success and self._phase_step < self.student_steps:
             return self._turn_info()
         info = self._turn_info(trial_done=True, success=success, distance=distance)
@@ -403,7 +426,7 @@ class raw_env(AECEnv):
             self.rewards[STUDENT] = self.student_failure_reward
             self.rewards[teacher] = self.teacher_failure_reward
         self._frozen[STUDENT] = self._student_view()
-        if self._trial + 1 < self.n_trials:
+        if self._trial + 1 < self.n_teachers * self.goals_per_teacher:
             self.world.reset()
             self._begin_trial(self._trial + 1)
         else:
@@ -430,9 +453,16 @@ class raw_env(AECEnv):
 
     # Observations and rendering --------------------------------------------------------------
 
-    def observe(self, agent: str) -> dict[str, np.ndarray]:
+    def observe(self, agent: str) -> dict[str, np.ndarray] | np.ndarray:
         if agent not in self._known_agents:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        observation = self._own_view(agent)
+        if self._shared is None:
+            return observation
+        return self._shared(self._roles[agent], observation)
+
+    def _own_view(self, agent: str) -> dict[str, np.ndarray]:
+        """The agent's observation in its own (``"per_agent"``) shapes."""
         acting = agent == self.agent_selection and not self._episode_over
         frozen = None if acting else self._frozen.get(agent)
         if frozen is not None:

@@ -8,7 +8,10 @@ No agents and no rewards live here; the games in :mod:`amtc.envs.goal_reaching` 
   :meth:`CarWorld.step`.
 - Arena: a floor and four walls around the free space ``|x|, |y| < 11`` m.
 - Obstacles: static axis-aligned boxes (mass 0). The bodies are made once and reused; a new
-  layout moves them, and boxes a layout does not use are parked below the floor.
+  layout moves them, and boxes a layout does not use are parked below the floor. Layouts with
+  box sizes of their own (``reset(options={"layout": ...})``) add bodies of those sizes; once
+  more than ``SPARE_BODIES`` bodies are unused by both the current layout and the world's own
+  ``layout``, they are removed, so the body count (and the cost of a step) stays bounded.
 - Layouts (``layout=``): ``"random"`` (:class:`~amtc.envs.layouts.RandomLayout` defaults: five
   2 x 2 m boxes, redrawn at every reset), a :class:`~amtc.envs.layouts.RandomLayout` of your own,
   ``"racetrack"`` (a fixed loop, held out for evaluation), ``"empty"``, or a list of boxes.
@@ -23,6 +26,7 @@ No agents and no rewards live here; the games in :mod:`amtc.envs.goal_reaching` 
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tempfile
@@ -43,6 +47,8 @@ GRAVITY = -10.0
 TIME_STEP = 1.0 / 30.0
 BOX_HEIGHT = 1.0
 _PARKED = (0.0, 0.0, -10.0)
+SPARE_BODIES = 32
+"""Unused box bodies a world keeps for layouts that come back, before it removes them."""
 
 LAYOUT_NAMES = ("random", "racetrack", "empty")
 
@@ -77,6 +83,21 @@ class Snapshot:
     generation: int
 
 
+def _check_seed(seed: Any) -> int | None:
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
+    return seed
+
+
+def _body_counts(layout: Layout) -> dict[tuple[float, float], int]:
+    """How many box bodies of each (size_x, size_y) ``layout`` uses."""
+    counts: dict[tuple[float, float], int] = {}
+    for box in layout:
+        key = (box.size_x, box.size_y)
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
 def _remove_state(client: int, state_id: int, alive: list[bool]) -> None:
     if alive[0]:
         p.removeState(state_id, physicsClientId=client)
@@ -90,7 +111,7 @@ class CarWorld:
             raise ValueError(f"spawn_margin must be in [0.5, {ARENA_HALF}), got {spawn_margin}")
         self.layout_source = resolve_layout(layout)
         self.spawn_margin = float(spawn_margin)
-        self.rng = np.random.default_rng(seed)
+        self.rng = np.random.default_rng(_check_seed(seed))
         self.client = p.connect(p.DIRECT)
         self._alive = [True]
         load_data_path(self.client)
@@ -98,6 +119,7 @@ class CarWorld:
         p.setTimeStep(TIME_STEP, physicsClientId=self.client)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=self.client)
         p.loadURDF("plane.urdf", physicsClientId=self.client)
+        self._shapes: dict[tuple[float, float, float], tuple[int, int]] = {}
         self._build_walls()
         self._boxes: dict[tuple[float, float], list[int]] = {}
         self.car = Car(self.client)
@@ -111,19 +133,25 @@ class CarWorld:
         self.steps = 0
         source = self.layout_source
         if isinstance(source, RandomLayout):
-            self._ensure_bodies((Box(0.0, 0.0, source.size, source.size),) * source.n_boxes)
+            self._home_bodies = _body_counts((Box(0.0, 0.0, source.size, source.size),) * source.n_boxes)
         else:
-            self._ensure_bodies(source)
+            self._home_bodies = _body_counts(source)
+        self._ensure_bodies(())
         self.reset()
 
     # Construction ---------------------------------------------------------------------------
 
     def _static_box(self, half_x: float, half_y: float, half_z: float, position) -> int:
-        extents = [half_x, half_y, half_z]
-        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=extents, physicsClientId=self.client)
-        visual = p.createVisualShape(
-            p.GEOM_BOX, halfExtents=extents, rgbaColor=[0.5, 0.5, 0.55, 1], physicsClientId=self.client
-        )
+        """A static box body. Its shapes are shared by every box of its size: PyBullet cannot
+        free a shape once a body has used it, so a shape is made once per size."""
+        extents = (half_x, half_y, half_z)
+        if extents not in self._shapes:
+            collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=extents, physicsClientId=self.client)
+            visual = p.createVisualShape(
+                p.GEOM_BOX, halfExtents=extents, rgbaColor=[0.5, 0.5, 0.55, 1], physicsClientId=self.client
+            )
+            self._shapes[extents] = (collision, visual)
+        collision, visual = self._shapes[extents]
         return p.createMultiBody(
             baseMass=0,
             baseCollisionShapeIndex=collision,
@@ -150,18 +178,31 @@ class CarWorld:
         PyBullet restores a state only into the same set of bodies, so snapshots taken before the
         set grew can no longer be restored (:meth:`restore` says so).
         """
-        needed: dict[tuple[float, float], int] = {}
-        for box in layout:
-            key = (box.size_x, box.size_y)
-            needed[key] = needed.get(key, 0) + 1
-        grew = False
+        needed = _body_counts(layout)
+        for key, count in self._home_bodies.items():
+            needed[key] = max(needed.get(key, 0), count)
+        missing = sum(max(count - len(self._boxes.get(key, ())), 0) for key, count in needed.items())
+        if not missing and self._base_state is not None:
+            return
+        spare = sum(len(pool) - needed.get(key, 0) for key, pool in self._boxes.items())
+        if missing and spare + missing > SPARE_BODIES:
+            self._remove_spare_bodies(needed)
         for key, count in needed.items():
             pool = self._boxes.setdefault(key, [])
             while len(pool) < count:
                 pool.append(self._static_box(key[0] / 2, key[1] / 2, BOX_HEIGHT / 2, _PARKED))
-                grew = True
-        if grew or self._base_state is None:
-            self._save_base()
+        self._save_base()
+
+    def _remove_spare_bodies(self, needed: dict[tuple[float, float], int]) -> None:
+        """Remove the box bodies beyond ``needed``."""
+        for key in list(self._boxes):
+            pool = self._boxes[key]
+            keep = needed.get(key, 0)
+            for body in pool[keep:]:
+                p.removeBody(body, physicsClientId=self.client)
+            del pool[keep:]
+            if not pool:
+                del self._boxes[key]
 
     def _save_base(self) -> None:
         """The state every reset starts from: boxes parked, the car settled at the origin."""
@@ -207,7 +248,7 @@ class CarWorld:
         ``(x, y, yaw)`` (checked to be in free space with ``spawn_margin``).
         """
         if seed is not None:
-            self.rng = np.random.default_rng(seed)
+            self.rng = np.random.default_rng(_check_seed(seed))
         options = dict(options or {})
         unknown = set(options) - {"layout", "pose"}
         if unknown:
@@ -294,6 +335,19 @@ class CarWorld:
         finally:
             os.unlink(path)
 
+    def _saved_physics(self) -> dict:
+        """The physics state now with its SHA-256, which :meth:`load_state_dict` checks."""
+        data = self._bullet_bytes()
+        return {"bytes": data, "sha256": hashlib.sha256(data).hexdigest()}
+
+    @staticmethod
+    def _check_physics(saved: Any, what: str) -> None:
+        """Refuse a damaged physics blob before PyBullet reads it (a bad one can crash the process)."""
+        ok = (isinstance(saved, dict) and isinstance(saved.get("bytes"), bytes)
+              and hashlib.sha256(saved["bytes"]).hexdigest() == saved.get("sha256"))
+        if not ok:
+            raise ValueError(f"saved world: the physics state of {what} is damaged (checksum mismatch)")
+
     def _restore_bullet(self, data: bytes) -> None:
         handle, path = tempfile.mkstemp(suffix=".bullet")
         try:
@@ -314,11 +368,11 @@ class CarWorld:
         saved_snapshots = []
         for snap in snapshots:
             self.restore(snap)
-            saved_snapshots.append({"physics": self._bullet_bytes(), "layout": snap.layout,
+            saved_snapshots.append({"physics": self._saved_physics(), "layout": snap.layout,
                                     "path": list(snap.path), "steps": snap.steps})
         self.restore(now)
         return {
-            "physics": self._bullet_bytes(),
+            "physics": self._saved_physics(),
             "layout": self.layout,
             "path": list(self.path),
             "steps": self.steps,
@@ -328,8 +382,15 @@ class CarWorld:
         }
 
     def load_state_dict(self, state: dict) -> list[Snapshot]:
-        """Continue from :meth:`state_dict` (of a world built with the same arguments)."""
+        """Continue from :meth:`state_dict` (of a world built with the same arguments).
+
+        Every physics blob is checked against its checksum before any is restored, so a damaged
+        state raises ``ValueError`` and leaves this world as it was.
+        """
         self._check_alive()
+        for index, saved in enumerate(state["snapshots"]):
+            self._check_physics(saved["physics"], f"snapshot {index}")
+        self._check_physics(state["physics"], "the world")
         bodies = {key: len(pool) for key, pool in self._boxes.items()}
         if bodies != state["bodies"]:
             raise ValueError(
@@ -338,12 +399,12 @@ class CarWorld:
             )
         snapshots = []
         for saved in state["snapshots"]:
-            self._restore_bullet(saved["physics"])
+            self._restore_bullet(saved["physics"]["bytes"])
             self._place_layout(saved["layout"])
             snap = self.snapshot()
             snap.path, snap.steps = list(saved["path"]), saved["steps"]
             snapshots.append(snap)
-        self._restore_bullet(state["physics"])
+        self._restore_bullet(state["physics"]["bytes"])
         self._place_layout(state["layout"])
         self._refresh()
         self.path = list(state["path"])
@@ -401,13 +462,15 @@ class CarWorld:
         self,
         goal: tuple[float, float] | None = None,
         paths: Sequence[tuple[Sequence[tuple[float, float]], tuple[int, int, int]]] | None = None,
+        goal_radius: float = 1.0,
     ) -> np.ndarray:
         """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far."""
         x, y, _, _, yaw, _, _ = self._pose
         if paths is None:
             paths = [(self.path, STUDENT_PATH)]
         return draw_top_down(
-            self.layout, car_pose=(x, y, yaw), goal=goal, start=self.path[0], paths=paths
+            self.layout, car_pose=(x, y, yaw), goal=goal, goal_radius=goal_radius,
+            start=self.path[0], paths=paths,
         )
 
     # Lifetime --------------------------------------------------------------------------------

@@ -6,13 +6,16 @@ way wherever it is used.
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.envs.layouts import RandomLayout
-from amtc.experiment.config import Config
+from amtc.envs.rules import has_teachers, teachers_learn
+from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
-from amtc.learning.networks import PRESETS, NetworkConfig
+from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
@@ -44,16 +47,13 @@ def make_env(config: Config) -> TeacherStudentBatchEnv:
     )
 
 
-def make_network(config: Config) -> NetworkConfig:
-    preset = PRESETS[config.network.preset]
-    changes = {}
-    for key, name in (("conv_channels", "conv_channels"), ("kernels", "kernel_sizes"),
-                      ("strides", "strides"), ("head", "head_hidden"), ("map_pool", "map_pool"),
-                      ("car_frame", "car_frame")):
-        value = getattr(config.network, key)
-        if value is not None:
-            changes[name] = tuple(value) if isinstance(value, (list, tuple)) else value
-    return NetworkConfig(**{**preset.__dict__, **changes})
+def make_network(config: Config) -> NetworkSpec:
+    """The run's layer sizes: its ``network.preset``, each ``network`` key that is set replacing
+    the part of the same name."""
+    section = config.network
+    overrides = {name: getattr(section, name) for name in NetworkSection.OVERRIDES
+                 if getattr(section, name) is not None}
+    return dataclasses.replace(PRESETS[section.preset], **overrides)
 
 
 def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
@@ -66,14 +66,14 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
     )
     network = make_network(config)
     agents: dict[str, TD3Agent] = {}
-    if config.game.curriculum == "teachers":
+    if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):
             agents[teacher_group(k)] = make_agent(
                 state_dim=7, map_channels=2, network=network, hyperparameters=hyper, device=device
             )
-    use_bc = config.bc.weight > 0 and config.game.curriculum != "none"
+    use_bc = config.bc.weight > 0 and has_teachers(config.game.curriculum)
     teacher_actors = [agents[teacher_group(k)].actor for k in range(config.game.n_teachers)] \
-        if config.game.curriculum == "teachers" else []
+        if teachers_learn(config.game.curriculum) else []
     agents[STUDENT_GROUP] = make_agent(
         state_dim=9, map_channels=3, network=network, hyperparameters=hyper,
         bc_target=config.bc.target if use_bc else None, bc_weight=config.bc.weight,
@@ -96,14 +96,21 @@ def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) ->
 def make_buffers(config: Config) -> dict:
     """A replay buffer per learning group, and the teachers' traces unless there are none."""
     groups = [STUDENT_GROUP]
-    if config.game.curriculum == "teachers":
+    if teachers_learn(config.game.curriculum):
         groups += [teacher_group(k) for k in range(config.game.n_teachers)]
-    if config.game.curriculum != "none":
+    if has_teachers(config.game.curriculum):
         groups.append("trace")
     return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
 
 
+EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack"}
+"""What logs, tables and GIFs call each set of ``make_eval_sets`` (metrics columns keep the keys)."""
+
+
 def make_eval_sets(config: Config) -> dict:
+    if config.eval.train_goals < 1:
+        raise ConfigError(f"eval.train_goals must be at least 1 (every metrics row reports the held-out "
+                          f"goals of the training layout), got {config.eval.train_goals}")
     common = dict(n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
                   success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance)
     sets = {"train": make_eval_cases(config.game.layout, config.eval.train_goals, config.eval.seed, **common)}

@@ -1,13 +1,22 @@
-"""Checkpoints: everything a run needs to continue exactly, written atomically."""
+"""Checkpoints: everything a run needs to continue exactly, written atomically and checksummed.
+
+Each ``episode_N.pt`` has its SHA-256 in ``episode_N.pt.sha256`` (``sha256sum -c`` reads it),
+written before the checkpoint appears. Loading verifies it before anything is unpickled, so a
+damaged file (flipped bits, a torn copy) never reaches torch or PyBullet: the newest intact
+checkpoint is used instead, with a warning naming the bad one.
+"""
 
 from __future__ import annotations
 
+import logging
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping, Sequence
 
 import torch
 
-from amtc.experiment.config import config_to_dict
-from amtc.experiment.files import atomic_torch_save
+from amtc.experiment.config import Config, config_to_dict
+from amtc.experiment.files import UserError, atomic_torch_save_checksummed, checksum_path, verify_checksum
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.learning.replay import buffer_state_dict
@@ -16,17 +25,46 @@ from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import CurriculumPolicy
 
-CHECKPOINT_FORMAT = 2
+logger = logging.getLogger(__name__)
+
+CHECKPOINT_FORMAT = 3
+"""3: checksummed, and records whether the run finished."""
 CHECKPOINTS_KEPT = 2
+SET_ASIDE_SUFFIX = ".corrupt"
+
+
+class CheckpointError(UserError, ValueError):
+    """No checkpoint of the run can be used (damaged, of another format, or of another config)."""
+
+
+class NoCheckpointError(UserError, FileNotFoundError):
+    """The run has no checkpoint at all."""
+
+
+@dataclass
+class LoadedCheckpoint:
+    """A verified checkpoint: its episode, file and content, and the newer files that were not."""
+
+    episode: int
+    path: Path
+    data: dict
+    rejected: list[Path] = field(default_factory=list)
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run had reached its end when this checkpoint was written."""
+        return bool(self.data["finished"])
 
 
 def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent], buffers: dict,
-                    env: TeacherStudentBatchEnv, assembler: TrialAssembler, policy: CurriculumPolicy) -> Path:
+                    env: TeacherStudentBatchEnv, assembler: TrialAssembler, policy: CurriculumPolicy,
+                    finished: bool) -> Path:
     """Everything the run needs to continue exactly, written atomically; older ones pruned."""
     path = run.checkpoint_path(state.episodes)
-    atomic_torch_save({
+    atomic_torch_save_checksummed({
         "format": CHECKPOINT_FORMAT,
         "config": config_to_dict(run.config),
+        "finished": finished,
         "state": state.state_dict(),
         "agents": {group: agent.state_dict() for group, agent in agents.items()},
         "buffers": {group: buffer_state_dict(buffer) for group, buffer in buffers.items()},
@@ -35,22 +73,103 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
         "exploration_memory": policy.memory_state_dict(),
         "torch_rng": torch.get_rng_state(),
     }, path)
-    kept = sorted(run.checkpoints.glob("episode_*.pt"))
-    for old in kept[:-CHECKPOINTS_KEPT]:
-        old.unlink()
+    prune_checkpoints(run)
     return path
 
 
-def load_checkpoint(run: RunDir) -> dict:
-    """The newest checkpoint of a run; a clear error when there is none or it is unreadable."""
-    latest = run.latest_checkpoint()
-    if latest is None:
-        raise FileNotFoundError(f"{run.checkpoints} holds no checkpoint to resume from")
-    _, path = latest
+def prune_checkpoints(run: RunDir, kept: int = CHECKPOINTS_KEPT) -> None:
+    """Delete all but the ``kept`` newest checkpoints, newest by episode number."""
+    for _, old in run.checkpoint_files()[:-kept]:
+        old.unlink()
+        checksum_path(old).unlink(missing_ok=True)
+
+
+def _read(path: Path, map_location: Any) -> dict:
+    verify_checksum(path)
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        data = torch.load(path, map_location=map_location, weights_only=False)
     except Exception as error:
-        raise ValueError(f"checkpoint {path} is corrupt or unreadable: {error}") from error
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"checkpoint {path} is not a format-{CHECKPOINT_FORMAT} amtc checkpoint")
-    return checkpoint
+        raise CheckpointError(f"checkpoint {path} is corrupt or unreadable: {error}") from error
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"checkpoint {path} is not a format-{CHECKPOINT_FORMAT} amtc checkpoint")
+    return data
+
+
+def load_checkpoint(run: RunDir, map_location: Any = "cpu") -> LoadedCheckpoint:
+    """The newest intact checkpoint of a run; reads only (evaluation may use it on a read-only copy).
+
+    A checkpoint that fails its checksum or does not load is skipped with a warning naming it,
+    and the one before it is tried. Raises :class:`NoCheckpointError` when there is none and
+    :class:`CheckpointError` when none is intact.
+    """
+    files = run.checkpoint_files()
+    if not files:
+        raise NoCheckpointError(
+            f"{run.checkpoints} holds no checkpoint: the run ended before its first one; start it "
+            f"again with: python -m amtc.train --config {run.config_path} --out {run.path}"
+        )
+    rejected: list[Path] = []
+    reasons: list[str] = []
+    for episode, path in reversed(files):
+        try:
+            data = _read(path, map_location)
+        except UserError as error:
+            logger.warning("skipping checkpoint %s: %s", path, error)
+            rejected.append(path)
+            reasons.append(str(error))
+            continue
+        if rejected:
+            logger.warning("using the newest intact checkpoint, %s", path)
+        return LoadedCheckpoint(episode, path, data, rejected)
+    raise CheckpointError(f"no intact checkpoint in {run.checkpoints}: " + "; ".join(reasons))
+
+
+def set_aside(paths: Sequence[Path]) -> None:
+    """Rename damaged checkpoints (and their checksums) to ``*.corrupt``: kept for a look, but
+    never loaded or counted among the kept checkpoints again."""
+    for path in paths:
+        for file in (path, checksum_path(path)):
+            if file.exists():
+                file.replace(file.with_name(file.name + SET_ASIDE_SUFFIX))
+        logger.warning("set aside the damaged checkpoint as %s%s", path, SET_ASIDE_SUFFIX)
+
+
+_ABSENT = object()
+
+
+def config_differences(first: Mapping[str, Any], second: Mapping[str, Any], prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two nested config dicts (or are in one only)."""
+    keys = list(first) + [key for key in second if key not in first]
+    differences = []
+    for key in keys:
+        a, b = first.get(key, _ABSENT), second.get(key, _ABSENT)
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            differences += config_differences(a, b, f"{prefix}{key}.")
+        elif a != b:
+            differences.append(f"{prefix}{key}")
+    return differences
+
+
+def _value(data: Mapping[str, Any], dotted: str) -> Any:
+    for part in dotted.split("."):
+        if not isinstance(data, Mapping) or part not in data:
+            return "(absent)"
+        data = data[part]
+    return data
+
+
+def check_same_config(config: Config, checkpoint: LoadedCheckpoint, allowed: Sequence[str] = ()) -> None:
+    """Raise :class:`CheckpointError` naming the keys where ``config`` differs from the config the
+    checkpoint was written with (keys in ``allowed`` may differ)."""
+    saved = checkpoint.data["config"]
+    differences = [key for key in config_differences(saved, config_to_dict(config)) if key not in allowed]
+    if differences:
+        listed = ", ".join(
+            f"{key} ({_value(saved, key)!r} in the checkpoint, {_value(config_to_dict(config), key)!r} now)"
+            for key in differences
+        )
+        raise CheckpointError(
+            f"the config differs from the one checkpoint {checkpoint.path.name} was written with: "
+            f"{listed}. A run continues with the config it started with: undo the change, or start "
+            f"a new run with --out"
+        )

@@ -2,40 +2,50 @@
 
 ``python -m amtc.train [--config PRESET_OR_PATH] [key=value ...] [--out DIR] [--resume RUN_DIR]``
 
-``python -m amtc.evaluate RUN_DIR [--gif PATH]`` builds the student from the run's saved config,
-loads the newest checkpoint, and prints a table of success rate (per attempt), mean final
-distance and mean steps to the goal on the held-out goals and on the racetrack, with the
-deterministic policy (no exploration noise). ``--gif PATH`` also saves a GIF of a few attempts.
+``python -m amtc.evaluate RUN_DIR [--gif PATH.gif] [--layout FILE.yaml ...]`` builds the student
+from the run's saved config and torch thread count, loads the newest checkpoint, and prints a
+table of success rate (per attempt), mean final distance and mean steps to the goal on the
+held-out goals and on the racetrack (the figures of the run's metrics.csv for that checkpoint),
+or on reachable goals drawn in a layout file, with the deterministic policy (no exploration
+noise). ``--gif`` also saves a GIF of a few attempts. It only reads the run folder.
+
+Both log through :func:`setup_logging`, so log lines and the progress bar do not mix.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import math
+import shlex
 import sys
 from pathlib import Path
 
-import torch
+from tqdm import tqdm
 
-from amtc.experiment.builders import evaluate, make_agents, make_eval_sets
-from amtc.experiment.config import config_to_dict, load_config, preset_names, resolve_device
-from amtc.experiment.evaluation import save_attempts_gif
-from amtc.experiment.run_dir import RunDir
-from amtc.experiment.train import train
-from amtc.rollout.rows import STUDENT_GROUP
+from amtc.experiment.config import ConfigError, config_to_dict, key_descriptions, load_config, preset_names, resolve_device
+from amtc.experiment.files import UserError
+from amtc.experiment.run_dir import CHECKPOINT_DIR, TENSORBOARD_DIR, RunDir
 
 logger = logging.getLogger("amtc")
 
+# torch, torchrl and pybullet are imported by the commands that use them, not at import time,
+# so that ``--help`` and argument errors answer at once.
+
 
 def _config_keys_help() -> str:
-    """Every config key with its value in the default preset, one per line, for ``--help``."""
+    """Every config key with its value in the default preset and its meaning, for ``--help``."""
     def flatten(data: dict, prefix: str = ""):
         for key, value in data.items():
             if isinstance(value, dict):
                 yield from flatten(value, f"{prefix}{key}.")
             else:
-                yield f"  {prefix}{key}={'null' if value is None else value}"
-    return "\n".join(flatten(config_to_dict(load_config(None))))
+                yield f"{prefix}{key}", "null" if value is None else value
+
+    descriptions = key_descriptions()
+    lines = [f"{key}={value}" for key, value in flatten(config_to_dict(load_config(None)))]
+    width = max(len(line) for line in lines) + 2
+    return "\n".join(f"  {line:<{width}}{descriptions[line.split('=')[0]]}" for line in lines)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -45,7 +55,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=f"presets: {', '.join(preset_names())}\n\n"
                "overrides: dotted keys, e.g. td3.lr=1e-3 game.n_teachers=2 bc.target=trace;\n"
-               "the keys, with their values in the default preset (amtc/experiment/config.py documents them):\n"
+               "the keys, with their values in the default preset:\n"
                + _config_keys_help(),
     )
     parser.add_argument("--config", default=None, help="a preset name or a YAML file (default: default)")
@@ -56,25 +66,105 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+class _TqdmHandler(logging.Handler):
+    """Writes each record through ``tqdm.write`` to stderr, so a log line never lands on a
+    progress bar: the bar is cleared, the line written, the bar drawn again below it."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tqdm.write(self.format(record), file=sys.stderr)
+        except Exception:
+            self.handleError(record)
+
+
+THIRD_PARTY_LOGGERS = ("torchrl",)
+"""Libraries that install their own console handler; their lines go through ours instead."""
+
+
+def setup_logging(level: int = logging.INFO) -> None:
+    """amtc's log lines from ``level``, other libraries' from WARNING, all through tqdm.
+
+    Call it after importing torchrl: torchrl replaces its logger's handlers at import time.
+    """
+    root = logging.getLogger()
+    if not any(isinstance(handler, _TqdmHandler) for handler in root.handlers):
+        handler = _TqdmHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root.addHandler(handler)
+    root.setLevel(logging.WARNING)
+    logging.getLogger("amtc").setLevel(level)
+    for name in THIRD_PARTY_LOGGERS:
+        third_party = logging.getLogger(name)
+        third_party.setLevel(logging.WARNING)
+        for handler in list(third_party.handlers):
+            third_party.removeHandler(handler)
+        third_party.propagate = True
+
+
+def _run_summary(path: Path) -> str:
+    """Where a finished run is, what its checkpoints take on disk, and what to do with it next."""
+    kept = sorted((path / CHECKPOINT_DIR).glob("episode_*.pt"))
+    size = sum(file.stat().st_size for file in kept)
+    folder = shlex.quote(str(path))
+    lines = [
+        f"run written to {path}",
+        f"  checkpoints kept: {len(kept)} ({size / 1e6:.1f} MB) in {path / CHECKPOINT_DIR}",
+        f"  evaluate it:       python -m amtc.evaluate {folder}",
+        f"  make its GIF:      python -m amtc.evaluate {folder} "
+        f"--gif {shlex.quote(str(path / 'attempts.gif'))}",
+    ]
+    if (path / TENSORBOARD_DIR).is_dir():
+        lines.append(f"  open TensorBoard:  tensorboard --logdir {shlex.quote(str(path / TENSORBOARD_DIR))}")
+    return "\n".join(lines)
+
+
+def _extension(overrides: list[str]) -> int | None:
+    """The ``episodes=N`` of ``--resume DIR episodes=N``, the one override a resumed run takes."""
+    if not overrides:
+        return None
+    key, _, value = overrides[0].partition("=")
+    if len(overrides) == 1 and key.strip() == "episodes":
+        try:
+            return int(value)
+        except ValueError:
+            pass
+    raise UserError(f"--resume takes the run folder and at most episodes=N (to extend the run), "
+                    f"got {' '.join(overrides)}: a resumed run keeps its saved config")
+
+
+def _load_config(args: argparse.Namespace):
+    try:
+        return load_config(args.config, overrides=args.overrides)
+    except FileNotFoundError as error:
+        raise UserError(str(error)) from error
+    except UnicodeDecodeError as error:
+        raise UserError(f"{args.config} is not a text (UTF-8) YAML file: {error}") from error
+
+
 def train_main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    """``python -m amtc.train``: exit 0 when the run finished, 130 when stopped, 2 on a user error
+    (config, paths, run folder, checkpoints, lock, disk) with ``error: ...`` and no traceback."""
     args = parse_args(argv)
+    from amtc.experiment.train import train
+
+    setup_logging(logging.INFO)
+
     try:
         if args.resume:
-            if args.config or args.overrides or args.out:
-                raise ValueError("--resume takes only the run folder; its saved config is used")
-            path, finished = train(None, args.resume, resume=True)
+            if args.config or args.out:
+                raise UserError("--resume takes only the run folder (and episodes=N); its saved config is used")
+            path, finished = train(None, args.resume, resume=True, episodes=_extension(args.overrides))
         else:
-            config = load_config(args.config, overrides=args.overrides)
+            config = _load_config(args)
             out = args.out or f"runs/{Path(args.config or 'default').stem}-seed{config.seed}"
             path, finished = train(config, out)
-    except (ValueError, FileNotFoundError, FileExistsError) as error:
+    except (UserError, ConfigError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     if not finished:
         logger.info("stopped; continue with: python -m amtc.train --resume %s", path)
         return 130
-    logger.info("run written to %s", path)
+    logger.info("%s", _run_summary(Path(path)))
     return 0
 
 
@@ -82,50 +172,154 @@ def train_main(argv: list[str] | None = None) -> int:
 
 
 
-def load_student(run: RunDir, device: torch.device):
-    """The student actor of the run's newest checkpoint (and its episode)."""
-    latest = run.latest_checkpoint()
-    if latest is None:
-        raise FileNotFoundError(f"{run.checkpoints} holds no checkpoint to evaluate")
-    episode, path = latest
+def load_student(run: RunDir, device):
+    """The student agent of the run's newest checkpoint, and the episode it was taken after."""
+    from amtc.experiment.builders import make_agents
+    from amtc.experiment.checkpoint import load_checkpoint
+    from amtc.rollout.rows import STUDENT_GROUP
+
+    checkpoint = load_checkpoint(run, map_location=device)
+    student = make_agents(run.config, device)[STUDENT_GROUP]
     try:
-        checkpoint = torch.load(path, map_location=device, weights_only=False)
-        agents = make_agents(run.config, device)
-        agents[STUDENT_GROUP].load_state_dict(checkpoint["agents"][STUDENT_GROUP])
-    except Exception as error:
-        raise ValueError(f"checkpoint {path} could not be loaded: {error}") from error
-    return agents, episode
+        student.load_state_dict(checkpoint.data["agents"][STUDENT_GROUP])
+    except (KeyError, RuntimeError) as error:
+        raise UserError(f"checkpoint {checkpoint.path} does not fit the run's config.yaml: "
+                        f"{error}") from error
+    return student, checkpoint.episode
 
 
-def evaluate_main(argv: list[str] | None = None) -> int:
-    logging.basicConfig(level=logging.WARNING)
-    parser = argparse.ArgumentParser(prog="python -m amtc.evaluate", description="Evaluate a run's newest checkpoint on the held-out goals.")
+LAYOUT_OPTIONS = ("goals", "seed", "min_distance", "max_distance", "max_steps")
+
+
+def _count(text: str, least: int) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {text!r}") from None
+    if value < least:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {least}, got {value}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    return _count(text, 1)
+
+
+def _seed(text: str) -> int:
+    return _count(text, 0)
+
+
+def _evaluate_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m amtc.evaluate",
+        description="Evaluate a run's newest checkpoint (read only) on its held-out goals and the "
+                    "racetrack, or on goals drawn in an obstacle layout of your own.",
+    )
     parser.add_argument("run_dir", help="a run folder written by python -m amtc.train")
-    parser.add_argument("--gif", default=None, help="also save a GIF of a few attempts here")
-    parser.add_argument("--gif-attempts", type=int, default=3)
-    args = parser.parse_args(argv)
+    parser.add_argument("--gif", default=None, metavar="PATH.gif",
+                        help="also save a GIF of the first attempts of each set here")
+    parser.add_argument("--gif-attempts", type=_positive_int, default=3, metavar="N",
+                        help="attempts per set in the GIF (default: 3)")
+    layout = parser.add_argument_group(
+        "your own layout", "--layout FILE.yaml: a YAML list of boxes, each {x, y, size_x, size_y} "
+        "in metres inside the arena (|x|, |y| < 11); goals are drawn reachable in it.")
+    layout.add_argument("--layout", default=None, metavar="FILE.yaml",
+                        help="evaluate on this layout instead of the held-out sets")
+    layout.add_argument("--goals", type=_positive_int, default=None, metavar="N",
+                        help="attempts (default: the run's eval.train_goals)")
+    layout.add_argument("--seed", type=_seed, default=None, metavar="S",
+                        help="seed of the starts and goals (default: the run's eval.seed)")
+    layout.add_argument("--min-distance", type=float, default=2.0, metavar="M",
+                        help="least start-to-goal distance in metres (default: 2)")
+    layout.add_argument("--max-distance", type=float, default=None, metavar="M",
+                        help="largest start-to-goal distance in metres "
+                             "(default: the run's eval.max_goal_distance)")
+    layout.add_argument("--max-steps", type=_positive_int, default=None, metavar="N",
+                        help="steps an attempt may take (default: the run's eval.max_steps)")
+    return parser
+
+
+def _layout_set(args: argparse.Namespace, config) -> tuple[str, tuple]:
+    """The name and the cases of ``--layout``: reachable starts and goals drawn in the file's boxes."""
+    from amtc.envs.reachability import free_cells
+    from amtc.experiment.evaluation import make_eval_cases
+    from amtc.experiment.layout_file import LayoutFileError, read_layout
+
+    radius = config.game.success_radius
+    if not (math.isfinite(args.min_distance) and args.min_distance > radius):
+        raise UserError(f"--min-distance ({args.min_distance} m) must exceed the run's success "
+                        f"radius ({radius} m)")
+    max_distance = config.eval.max_goal_distance if args.max_distance is None else args.max_distance
+    if max_distance is not None and not max_distance > args.min_distance:
+        raise UserError(f"the largest goal distance ({max_distance} m: --max-distance, or the run's "
+                        f"eval.max_goal_distance) must exceed --min-distance ({args.min_distance} m)")
+    layout = read_layout(args.layout)
+    if not free_cells(layout).any():
+        raise LayoutFileError(f"layout file {args.layout}: the boxes leave no room for the car to drive")
     try:
-        run = RunDir.open(args.run_dir)
-        device = resolve_device(run.config)
-        agents, episode = load_student(run, device)
-    except (FileNotFoundError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    eval_sets = make_eval_sets(run.config)
-    actor = agents[STUDENT_GROUP].actor
-    results = evaluate(actor, eval_sets, run.config, device)
+        cases = make_eval_cases(
+            layout, args.goals or config.eval.train_goals,
+            config.eval.seed if args.seed is None else args.seed,
+            success_radius=radius, min_distance=args.min_distance, max_distance=max_distance,
+        )
+    except ValueError as error:
+        raise LayoutFileError(f"layout file {args.layout}: no reachable goal could be drawn: "
+                              f"{error}") from error
+    return Path(args.layout).name, cases
+
+
+def _print_table(run: RunDir, episode: int, results: dict, titles: dict) -> None:
     print(f"run {run.path}, checkpoint after episode {episode}\n")
     print("| goals | attempts | success rate | final distance (m) | steps to goal |")
     print("|---|---|---|---|---|")
     for name, result in results.items():
-        print(f"| {name} | {result.n_attempts} | {result.success_rate:.3f} | "
-              f"{result.final_distance:.2f} | {result.steps_to_goal:.1f} |")
-    if args.gif:
-        cases = [case for cases in eval_sets.values() for case in cases[: args.gif_attempts]]
-        path = save_attempts_gif(actor, cases, args.gif,
-                                 max_steps=run.config.eval.max_steps,
-                                 success_radius=run.config.game.success_radius, device=device)
-        print(f"\nGIF saved to {path}")
+        steps = "-" if math.isnan(result.steps_to_goal) else f"{result.steps_to_goal:.1f}"
+        print(f"| {titles.get(name, name)} | {result.n_attempts} | {result.success_rate:.3f} | "
+              f"{result.final_distance:.2f} | {steps} |")
+
+
+def evaluate_main(argv: list[str] | None = None) -> int:
+    """``python -m amtc.evaluate``: exit 0, or 2 on a user error (run folder, checkpoint, layout
+    file, GIF path) with ``error: ...``; it reads the run folder and writes nothing in it."""
+    parser = _evaluate_parser()
+    args = parser.parse_args(argv)
+    import torch
+
+    from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_eval_sets
+    from amtc.experiment.evaluation import check_gif_path, evaluate_student, save_attempts_gif
+
+    setup_logging(logging.WARNING)
+    try:
+        given = [f"--{name.replace('_', '-')}" for name in LAYOUT_OPTIONS
+                 if getattr(args, name) != parser.get_default(name)]
+        if given and args.layout is None:
+            raise UserError(f"{', '.join(given)} need --layout")
+        gif = check_gif_path(args.gif) if args.gif else None
+        run = RunDir.open(args.run_dir, read_only=True)
+        config = run.config
+        if args.layout is None:
+            sets, max_steps = make_eval_sets(config), config.eval.max_steps
+        else:
+            name, cases = _layout_set(args, config)
+            sets, max_steps = {name: cases}, args.max_steps or config.eval.max_steps
+        torch.set_num_threads(config.threads)
+        device = resolve_device(config)
+        student, episode = load_student(run, device)
+        if args.layout is None:
+            results = evaluate(student.actor, sets, config, device)
+        else:
+            results = {name: evaluate_student(student.actor, cases, max_steps=max_steps,
+                                              success_radius=config.game.success_radius,
+                                              num_envs=config.collector.num_envs, device=device)
+                       for name, cases in sets.items()}
+        _print_table(run, episode, results, EVAL_SET_TITLES)
+        if gif is not None:
+            shown = {EVAL_SET_TITLES.get(name, name): cases[: args.gif_attempts]
+                     for name, cases in sets.items()}
+            save_attempts_gif(student.actor, shown, gif, max_steps=max_steps,
+                              success_radius=config.game.success_radius, device=device)
+            print(f"\nGIF saved to {gif}")
+    except (UserError, ConfigError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     return 0
-
-

@@ -21,25 +21,40 @@ YAML is read with YAML 1.2 scalars: ``1e-3`` is a float (PyYAML's 1.1 rules read
 and only ``true``/``false`` are booleans (``yes``/``on`` stay strings).
 
 Build configs with ``load_config``, ``config_from_dict`` or ``dataclasses.replace``; all validate.
+
+A key given twice in one YAML mapping is an error, and so is an empty preset file (``{}`` is a
+preset that sets nothing). Each field's docstring is its one-line description in ``--help``.
+
+Why not OmegaConf's structured configs: tried with omegaconf 2.4.0 on this schema, they accept
+what this checker exists to refuse. ``layout=yes`` became the string ``'True'`` (YAML 1.1
+booleans reach a string key), ``batch_size='128'`` was converted to 128, and a bad list element
+(``head=[3,x]``) failed with ``Value '$VALUE' ... could not be converted to Integer`` and no key
+path. So the checker stays: strict types, YAML 1.2 scalars, errors naming the dotted key.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import importlib.util
+import inspect
 import math
 import re
+import textwrap
 import types
 import typing
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 
-import torch
 import yaml
 
+from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS
 from amtc.experiment.files import atomic_write_bytes
+
+if TYPE_CHECKING:
+    import torch
 
 CONFIG_VERSION = 1
 """Schema version this code reads and writes; bump it when keys change meaning."""
@@ -57,7 +72,6 @@ CONFIG_DIR = _presets_folder()
 DEFAULT_PRESET = "default"
 
 LAYOUTS = ("random", "empty", "racetrack")
-CURRICULA = ("teachers", "none", "random")
 DEVICES = ("auto", "cpu", "cuda")
 NETWORK_PRESETS = ("light", "paper")
 BC_TARGETS = ("policy", "trace")
@@ -149,19 +163,33 @@ class GameConfig(_Section):
     SECTION: ClassVar[str] = "game"
 
     n_teachers: int = 1
+    """Number of teachers N."""
     goals_per_teacher: int = 4
+    """Goals m each teacher sets per episode (an episode is N * m trials)."""
     teacher_steps: int = 250
+    """Steps a teacher drives to set its goal."""
     student_steps: int = 375
+    """The most steps the student gets to reach a goal."""
     success_radius: float = 1.0
+    """Distance to the goal (m) that counts as reaching it."""
     student_success_reward: float = 5.0
+    """The student's reward when it reaches the goal."""
     student_failure_reward: float = 0.0
+    """The student's reward when it misses."""
     teacher_success_reward: float = -5.0
+    """The goal-setting teacher's reward when the student reaches its goal."""
     teacher_failure_reward: float = 5.0
+    """The goal-setting teacher's reward when the student misses."""
     layout: str = "random"
+    """Training obstacles: random (new boxes every trial), empty or racetrack (the held-out layout)."""
     n_boxes: int = 5
+    """Boxes of the random layout."""
     box_gap: float = 1.5
+    """Least gap (m) between the random layout's boxes and from the walls."""
     goal_offset: tuple[float, ...] | None = None
+    """null, or [low, high]: add U(low, high) m to each axis of a teacher's goal."""
     curriculum: str = "teachers"
+    """teachers (the method), random (random teachers that never learn) or none (the student alone)."""
 
     @property
     def goals_per_episode(self) -> int:
@@ -209,8 +237,11 @@ class CollectorConfig(_Section):
     SECTION: ClassVar[str] = "collector"
 
     num_envs: int = 8
+    """Games stepped in lock-step, one batched network call per step."""
     warmup_episodes: int = 8
+    """Episodes (over all games) of uniform random actions before the policies act."""
     processes: int = 1
+    """Processes the games are split over (results are the same for any value)."""
 
     def _validate(self) -> None:
         self._positive("num_envs", "processes")
@@ -231,16 +262,27 @@ class TD3Config(_Section):
     SECTION: ClassVar[str] = "td3"
 
     gamma: float = 0.99
+    """Discount factor."""
     tau: float = 0.005
+    """Target networks' soft-update rate."""
     lr: float = 3e-4
+    """Adam learning rate of actors and critics."""
     policy_noise: float = 0.1
+    """Std of the target policy's smoothing noise."""
     noise_clip: float = 0.2
+    """Clip of the target policy's smoothing noise."""
     policy_delay: int = 2
+    """Critic steps per actor step."""
     exploration_sigma: float = 0.1
+    """Std of the exploration noise."""
     exploration_correlation: float = 0.0
+    """0: i.i.d. Gaussian exploration; in (0, 1): Ornstein-Uhlenbeck noise with this correlation per step."""
     batch_size: int = 512
+    """Transitions per gradient step."""
     buffer_size: int = 5000
+    """Transitions each replay buffer holds."""
     gradient_steps: int = 1
+    """Gradient steps of each update of Algorithm 1 (one teacher and one student update per trial)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
@@ -257,7 +299,7 @@ class TD3Config(_Section):
 
 
 @dataclass(frozen=True)
-class NetworkConfig(_Section):
+class NetworkSection(_Section):
     """Actor/critic architecture: a named preset (``light`` for CPUs, ``paper`` for the paper's
     CNN), each key that is not null replacing that part of the preset. ``map_pool`` max-pools the
     map before the convolutions; ``car_frame`` adds the velocity and goal in the car's frame to
@@ -265,13 +307,23 @@ class NetworkConfig(_Section):
 
     SECTION: ClassVar[str] = "network"
 
+    OVERRIDES: ClassVar[tuple[str, ...]] = ("conv_channels", "kernels", "strides", "head", "map_pool", "car_frame")
+    """The keys that replace the part of :class:`amtc.learning.networks.NetworkSpec` of the same name."""
+
     preset: str = "light"
+    """light (16-32 channels, 128-128 head; the CPU default) or paper (32-64-64, 256-256)."""
     conv_channels: tuple[int, ...] | None = None
+    """null, or the output channels of each conv layer."""
     kernels: tuple[int, ...] | None = None
+    """null, or the kernel size of each conv layer."""
     strides: tuple[int, ...] | None = None
+    """null, or the stride of each conv layer."""
     head: tuple[int, ...] | None = None
+    """null, or the hidden sizes of the MLP head."""
     map_pool: int | None = None
+    """null, or max-pool the map by this factor before the convolutions."""
     car_frame: bool | None = None
+    """null, or also feed the velocity and the goal in the car's own frame."""
 
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
@@ -296,7 +348,9 @@ class BCConfig(_Section):
     SECTION: ClassVar[str] = "bc"
 
     weight: float = 1.0
+    """Weight beta of the BC term in the student's actor loss (0: no BC)."""
     target: str = "policy"
+    """policy (the teacher's current actor on the student's states) or trace (its recorded actions)."""
 
     def _validate(self) -> None:
         self._require("weight", 0 <= self.weight < math.inf, ">= 0 and finite")
@@ -314,11 +368,17 @@ class EvalConfig(_Section):
     SECTION: ClassVar[str] = "eval"
 
     every_episodes: int = 10
+    """Episodes between evaluations (one metrics row each)."""
     train_goals: int = 100
+    """Held-out goals on the training layout distribution."""
     racetrack_goals: int = 50
+    """Goals on the racetrack layout (0: none)."""
     seed: int = 12345
+    """Seed of the held-out goals (the same for every run that shares it)."""
     max_steps: int = 375
+    """Steps the student gets per held-out attempt."""
     max_goal_distance: float | None = None
+    """null, or the farthest (m) a held-out goal lies from its start (the nearest is 2 m)."""
 
     def _validate(self) -> None:
         self._positive("every_episodes", "max_steps")
@@ -335,8 +395,11 @@ class LogConfig(_Section):
     SECTION: ClassVar[str] = "log"
 
     tensorboard: bool = True
+    """Write TensorBoard logs to the run folder."""
     checkpoint_every_episodes: int = 10
+    """Episodes between checkpoints (the newest two are kept)."""
     progress_bar: bool = True
+    """Show a progress bar."""
 
     def _validate(self) -> None:
         self._positive("checkpoint_every_episodes")
@@ -349,16 +412,21 @@ class Config(_Section):
     comes first; the episode in progress is finished."""
 
     version: int = CONFIG_VERSION
+    """Schema version of the config."""
     seed: int = 0
+    """Seed of everything random in the run."""
     device: str = "auto"
+    """auto (cuda when available), cpu or cuda."""
     threads: int = 1
     """torch intra-op threads; 1 keeps torch from contending with the physics on a small CPU."""
     episodes: int = 10_000
+    """Episodes to train."""
     env_steps: int | None = None
+    """null, or stop once this many env steps (teachers' and student's) were taken."""
     game: GameConfig = field(default_factory=GameConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     td3: TD3Config = field(default_factory=TD3Config)
-    network: NetworkConfig = field(default_factory=NetworkConfig)
+    network: NetworkSection = field(default_factory=NetworkSection)
     bc: BCConfig = field(default_factory=BCConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     log: LogConfig = field(default_factory=LogConfig)
@@ -374,12 +442,12 @@ class Config(_Section):
         for name in _SECTIONS:
             if not isinstance(getattr(self, name), hints[name]):
                 raise ConfigError(f"{name} must be a {hints[name].__name__}, got {getattr(self, name)!r}")
-        if self.game.curriculum == "random" and self.bc.weight != 0 and self.bc.target == "policy":
+        if self.game.curriculum == RANDOM_TEACHERS and self.bc.weight != 0 and self.bc.target == "policy":
             raise ConfigError(
                 "bc.target must be trace when game.curriculum is random (random teachers have no "
                 "actor to query; their recorded traces are what the student clones)"
             )
-        if self.game.curriculum == "none" and self.bc.weight != 0:
+        if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:
             raise ConfigError(
                 f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "
                 f"got {self.bc.weight}"
@@ -387,6 +455,33 @@ class Config(_Section):
 
 
 _SECTIONS = ("game", "collector", "td3", "network", "bc", "eval", "log")
+
+
+def _attribute_docs(cls: type) -> dict[str, str]:
+    """The first line of each field's attribute docstring (the string under the field)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for node, following in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(following, ast.Expr) and isinstance(following.value, ast.Constant)
+                and isinstance(following.value.value, str)):
+            docs[node.target.id] = following.value.value.strip().splitlines()[0]
+    return docs
+
+
+def key_descriptions() -> dict[str, str]:
+    """Every config key (dotted) with its one-line description, in schema order."""
+    descriptions = {}
+    top = _attribute_docs(Config)
+    for name in _field_names(Config):
+        if name in _SECTIONS:
+            section = _attribute_docs(_section_class(name))
+            for key in _field_names(_section_class(name)):
+                descriptions[f"{name}.{key}"] = section.get(key, "")
+        else:
+            descriptions[name] = top.get(name, "")
+    return descriptions
 
 
 def _check_version(version: Any) -> None:
@@ -453,7 +548,19 @@ def _plain(value: Any) -> Any:
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader with YAML 1.2 booleans (true/false only) and floats (``1e-3`` is a float)."""
+    """SafeLoader with YAML 1.2 booleans (true/false only) and floats (``1e-3`` is a float), that
+    refuses a key given twice in one mapping (PyYAML keeps the last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"found duplicate key {key!r}", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _BOOL_TAG = "tag:yaml.org,2002:bool"
@@ -505,9 +612,13 @@ def _resolve_path(path: str | Path) -> Path:
 
 
 def _read_yaml_file(path: Path) -> dict[str, Any]:
-    data = parse_yaml(path.read_text(encoding="utf-8"), str(path))
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"{path}: not a YAML text file ({error.reason} at byte {error.start})") from error
+    data = parse_yaml(text, str(path))
     if data is None:
-        return {}
+        raise ConfigError(f"{path}: the file is empty; a preset holds the keys it sets (write {{}} for none)")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a config file must hold a mapping of keys, got {_type_name(data)}")
     return data
@@ -585,8 +696,10 @@ def read_config(path: str | Path) -> Config:
         raise ConfigError(f"{path}: {err}") from err
 
 
-def resolve_device(config: Config) -> torch.device:
+def resolve_device(config: Config) -> "torch.device":
     """The torch device of a run: ``auto`` is cuda when available, else cpu."""
+    import torch
+
     if config.device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if config.device == "cuda" and not torch.cuda.is_available():

@@ -7,24 +7,30 @@
 - Reachability: a case is kept only if its goal is connected to its start through the free
   space the car fits in (:func:`amtc.envs.reachability.is_reachable`); otherwise it is drawn again.
 - Running (:func:`evaluate_student`): every case is attempted once by the policy as given (pass
-  the bare actor, not an exploration wrapper). Several worlds step in lock-step and one policy
-  call serves all running attempts. An attempt ends on the step that brings the car within
-  ``success_radius`` of the goal, or after ``max_steps`` steps.
+  the bare actor, not an exploration wrapper), each in a
+  :class:`amtc.envs.goal_reaching.GoalReachingEnv` reset to the case, so the observation and
+  success are the env's. Several envs step in lock-step and one policy call serves all running
+  attempts. An attempt ends when its env terminates (the car within ``success_radius`` of the
+  goal) or truncates (after ``max_steps`` steps).
 - Rates are per attempt: ``success_rate`` = successes / attempts (the public code divided by
   trials).
 - Every attempt starts from a fresh reset (PyBullet state restored, the car at rest), so the
-  result of a case does not depend on which world ran it or on ``num_envs``, as long as the
+  result of a case does not depend on which env ran it or on ``num_envs``, as long as the
   policy's output for a row does not depend on the other rows of its batch.
+- GIFs (:func:`save_attempts_gif`): the frames are the env's own top-down render, each captioned
+  with the set, the attempt, the step and, on its last frame, hit or miss.
 """
 
 from __future__ import annotations
 
+import io
 import logging
 import math
+import tempfile
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -32,16 +38,17 @@ from PIL import Image
 from tensordict import TensorDict, TensorDictBase
 
 from amtc.envs import layouts
-from amtc.envs.reachability import is_reachable
+from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import ARENA_HALF, Layout, RandomLayout
-from amtc.envs.observations import student_observation
-from amtc.envs.rendering import STUDENT_PATH, draw_top_down
-from amtc.envs.world import TIME_STEP, CarWorld, resolve_layout
+from amtc.envs.reachability import is_reachable
+from amtc.envs.rendering import CAPTION_TEXT, draw_caption
+from amtc.envs.world import TIME_STEP, resolve_layout
+from amtc.experiment.files import UserError, atomic_write_bytes
 
 logger = logging.getLogger(__name__)
 
 _WORLD_SPAWN_MARGIN = 0.5
-"""The smallest spawn margin a :class:`CarWorld` accepts; cases need at least this clearance."""
+"""The smallest spawn margin a world accepts; a case's start needs at least this clearance."""
 
 Policy = Callable[[TensorDict], TensorDict]
 
@@ -179,8 +186,9 @@ def make_eval_cases(
 
 # Running ---------------------------------------------------------------------------------------
 
-StepObserver = Callable[[CarWorld, int, bool], None]
-"""Called with (world, case index, attempt ended) after each reset and each step."""
+StepObserver = Callable[[GoalReachingEnv, int, "bool | None"], None]
+"""Called with (env, case index, outcome) after each reset and each step; the outcome is None
+while the attempt runs, then whether the env said it succeeded."""
 
 
 def _check_run_arguments(
@@ -234,53 +242,54 @@ def _run(
     device: torch.device,
     observer: StepObserver | None = None,
 ) -> EvalResult:
-    """Attempt every case once, ``num_envs`` worlds in lock-step, one policy call a step."""
+    """Attempt every case once, ``num_envs`` envs in lock-step, one policy call a step."""
     count = len(cases)
     success = np.zeros(count, dtype=bool)
     distance = np.zeros(count, dtype=np.float64)
     steps = np.zeros(count, dtype=np.int64)
-    worlds = [
-        CarWorld(layout="empty", spawn_margin=_WORLD_SPAWN_MARGIN)
-        for _ in range(min(num_envs, count))
-    ]
+    envs: list[GoalReachingEnv] = []
     pending = deque(range(count))
-    running: list[int | None] = [None] * len(worlds)
+    running: list[int | None] = []
+    observations: list[dict[str, np.ndarray] | None] = []
 
     def start(slot: int) -> None:
         number = pending.popleft()
         case = cases[number]
-        worlds[slot].reset(options={"layout": case.layout, "pose": case.start})
+        observations[slot], _ = envs[slot].reset(
+            options={"layout": case.layout, "pose": case.start, "goal": case.goal}
+        )
         running[slot] = number
         if observer is not None:
-            observer(worlds[slot], number, False)
+            observer(envs[slot], number, None)
 
     try:
-        for slot in range(len(worlds)):
+        for slot in range(min(num_envs, count)):
+            envs.append(GoalReachingEnv(
+                layout="empty", max_steps=max_steps, success_radius=success_radius,
+                spawn_margin=_WORLD_SPAWN_MARGIN,
+                render_mode="rgb_array" if observer is not None else None,
+            ))
+            running.append(None)
+            observations.append(None)
             start(slot)
         while any(number is not None for number in running):
             active = [slot for slot, number in enumerate(running) if number is not None]
-            observations = [
-                student_observation(worlds[slot], cases[running[slot]].goal, success_radius)
-                for slot in active
-            ]
-            actions = _actions(policy, observations, device)
+            actions = _actions(policy, [observations[slot] for slot in active], device)
             for slot, action in zip(active, actions):
-                world, number = worlds[slot], running[slot]
-                world.step(action)
-                goal = cases[number].goal
-                gap = math.hypot(world.position[0] - goal[0], world.position[1] - goal[1])
-                reached = gap <= success_radius
-                ended = reached or world.steps >= max_steps
+                env, number = envs[slot], running[slot]
+                observations[slot], _, terminated, truncated, info = env.step(action)
+                ended = terminated or truncated
                 if observer is not None:
-                    observer(world, number, ended)
+                    observer(env, number, info["success"] if ended else None)
                 if ended:
-                    success[number], distance[number], steps[number] = reached, gap, world.steps
+                    success[number], distance[number] = info["success"], info["distance"]
+                    steps[number] = env.world.steps
                     running[slot] = None
                     if pending:
                         start(slot)
     finally:
-        for world in worlds:
-            world.close()
+        for env in envs:
+            env.close()
     return EvalResult(
         success_rate=float(success.mean()),
         final_distance=float(distance.mean()),
@@ -310,16 +319,56 @@ def evaluate_student(
     """
     _check_run_arguments(cases, max_steps, success_radius, num_envs)
     result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device))
-    logger.info(
+    logger.debug(
         "evaluated %d attempts: success rate %.3f, final distance %.2f m, steps to goal %.1f",
         result.n_attempts, result.success_rate, result.final_distance, result.steps_to_goal,
     )
     return result
 
 
+# GIFs ------------------------------------------------------------------------------------------
+
+HIT = (120, 230, 120)
+MISS = (255, 150, 100)
+"""Colours of "hit" and "miss" in a GIF caption."""
+
+
+class GifPathError(UserError, ValueError):
+    """A GIF path that cannot be written: checked before any attempt runs."""
+
+
+def check_gif_path(path: str | Path) -> Path:
+    """``path`` if a GIF can be written there; else a :class:`GifPathError` saying why."""
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise GifPathError(f"the GIF path must end in .gif, got {str(path)!r}")
+    if path.is_dir():
+        raise GifPathError(f"the GIF path {path} is a folder; name a .gif file")
+    folder = path.parent
+    if not folder.is_dir():
+        raise GifPathError(f"cannot write the GIF {path}: folder {folder} does not exist")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as error:
+        raise GifPathError(f"cannot write the GIF {path}: no file can be created in {folder} "
+                           f"({error.strerror})") from error
+    return path
+
+
+def _caption(
+    set_name: str, attempt: int, attempts: int, step: int, max_steps: int, outcome: bool | None
+) -> list[tuple[str, tuple[int, int, int]]]:
+    segments = [(f"{set_name} goal {attempt}/{attempts}".strip(), CAPTION_TEXT),
+                (f"step {step}/{max_steps}", CAPTION_TEXT)]
+    if outcome is not None:
+        segments.append(("hit" if outcome else "miss", HIT if outcome else MISS))
+    return segments
+
+
 def save_attempts_gif(
     policy: Policy,
-    cases: Sequence[EvalCase],
+    cases: Sequence[EvalCase] | Mapping[str, Sequence[EvalCase]],
     path: str | Path,
     *,
     max_steps: int = 375,
@@ -327,36 +376,39 @@ def save_attempts_gif(
     device: str | torch.device = "cpu",
     every: int = 2,
 ) -> Path:
-    """Run ``cases`` one after another and write an animated GIF of top-down frames.
+    """Run ``cases`` one after another and write an animated GIF of the env's top-down frames.
 
-    A frame every ``every`` steps (and at each attempt's start and end) shows the layout, the
-    goal disc, the start, the path so far and the car; each attempt's last frame is held for
-    half a second. Returns the path written.
+    ``cases``: a sequence, or a mapping from a set name (e.g. "held-out") to its cases, which
+    names the set in the captions. A frame every ``every`` steps (and at each attempt's start and
+    end) shows the layout, the goal and its success radius, the start, the path so far and the
+    car, captioned with the set, the attempt, the step and, at the end, hit or miss; each
+    attempt's last frame is held for a second. The path is checked before any attempt runs and
+    the file is written atomically. Returns the path written.
     """
-    _check_run_arguments(cases, max_steps, success_radius, 1)
+    path = check_gif_path(path)
+    named = dict(cases) if isinstance(cases, Mapping) else {"": cases}
+    flat = [case for group in named.values() for case in group]
+    labels = [(name, number + 1, len(group))
+              for name, group in named.items() for number in range(len(group))]
+    _check_run_arguments(flat, max_steps, success_radius, 1)
     if not (isinstance(every, int) and every > 0):
         raise ValueError(f"every must be a positive integer, got {every!r}")
-    path = Path(path)
     frames: list[Image.Image] = []
     durations: list[int] = []
     frame_ms = max(int(round(1000 * every * TIME_STEP)), 20)
 
-    def record(world: CarWorld, number: int, ended: bool) -> None:
-        if not ended and world.steps % every != 0:
+    def record(env: GoalReachingEnv, number: int, outcome: bool | None) -> None:
+        step = env.world.steps
+        if outcome is None and step % every != 0:
             return
-        state = world.state()
-        picture = draw_top_down(
-            world.layout,
-            car_pose=(float(state[0]), float(state[1]), float(state[4]) * math.pi),
-            goal=cases[number].goal,
-            goal_radius=success_radius,
-            start=world.path[0],
-            paths=[(world.path, STUDENT_PATH)],
-        )
-        frames.append(Image.fromarray(picture))
-        durations.append(500 if ended else frame_ms)
+        caption = _caption(*labels[number], step, max_steps, outcome)
+        frames.append(Image.fromarray(draw_caption(env.render(), caption)))
+        durations.append(frame_ms if outcome is None else 1000)
 
-    _run(policy, cases, max_steps, success_radius, 1, torch.device(device), observer=record)
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=durations, loop=0)
-    logger.info("wrote %d frames of %d attempts to %s", len(frames), len(cases), path)
+    _run(policy, flat, max_steps, success_radius, 1, torch.device(device), observer=record)
+    data = io.BytesIO()
+    frames[0].save(data, format="GIF", save_all=True, append_images=frames[1:],
+                   duration=durations, loop=0)
+    atomic_write_bytes(path, data.getvalue())
+    logger.info("wrote %d frames of %d attempts to %s", len(frames), len(flat), path)
     return path

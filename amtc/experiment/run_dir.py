@@ -2,14 +2,18 @@
 
 Layout of a run folder::
 
-    config.yaml      the resolved config (written once, atomically, at creation)
+    config.yaml      the resolved config (written atomically at creation; on resume only the
+                     ``episodes`` extension may change it)
     metrics.csv      one row per evaluation, fixed columns (see ``metric_columns``)
-    checkpoints/     episode_00000010.pt, ... written with ``atomic_torch_save``
+    checkpoints/     episode_00000010.pt, ... each with its SHA-256 in episode_00000010.pt.sha256
     tensorboard/     event files
+    run.lock         locked (``flock``) by the one process writing the run; holds its pid
 
-A folder holding ``config.yaml`` or ``metrics.csv`` is a run and is never overwritten: resume it
-(``RunDir.open``) or pick another folder. Every write that a crash could tear is atomic (a temp
-file in the same folder, fsync, ``os.replace``) or an fsync'd append of one whole row.
+A folder with a checkpoint is a run and is never overwritten: resume it (``RunDir.open``) or
+pick another folder. A folder whose run ended before its first checkpoint can be started again.
+Every write that a crash could tear is atomic (a temp file in the same folder, fsync,
+``os.replace``) or an fsync'd append of one whole row; the temp files a kill leaves are deleted
+when the run is next opened for writing. ``docs/run-folder.md`` lists the guarantees.
 """
 
 from __future__ import annotations
@@ -19,12 +23,13 @@ import io
 import logging
 import os
 import re
+import weakref
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 
-from amtc.experiment.config import Config, read_config, save_config
-from amtc.experiment.files import atomic_write_bytes
+from amtc.experiment.config import Config, ConfigError, read_config, save_config
+from amtc.experiment.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, write_error
 
 logger = logging.getLogger(__name__)
 
@@ -32,6 +37,7 @@ CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.csv"
 CHECKPOINT_DIR = "checkpoints"
 TENSORBOARD_DIR = "tensorboard"
+LOCK_FILE = "run.lock"
 
 METRIC_COLUMNS: tuple[str, ...] = (
     "episode",
@@ -59,6 +65,9 @@ METRIC_COLUMNS: tuple[str, ...] = (
 goals from the start."""
 
 _CHECKPOINT_NAME = re.compile(r"^episode_(\d+)\.pt$")
+_CHECKPOINT_FILE = re.compile(r"^episode_\d+\.pt(\.sha256)?$")
+_TEMP_FILE = re.compile(r"^\.(.+)\.[A-Za-z0-9_]+\.tmp$")
+"""A temp file of an atomic write of ``group(1)`` (``files.temp_name``; older ones from tempfile)."""
 
 
 def metric_columns(n_teachers: int) -> list[str]:
@@ -170,12 +179,79 @@ class MetricsWriter:
         return None if not rows else rows[-1]["episode"]
 
 
-class RunDir:
-    """One run's folder. Build it with ``create`` (a new run) or ``open`` (resume, evaluate)."""
+class RunNotFoundError(UserError, FileNotFoundError):
+    """The folder is not there, or holds no run."""
 
-    def __init__(self, path: Path, config: Config):
+
+class RunExistsError(UserError, FileExistsError):
+    """The folder of a new run already holds one (or files a new run must not mix with)."""
+
+
+class RunLockedError(UserError):
+    """Another process is writing the run folder."""
+
+
+class RunLock:
+    """An exclusive ``flock`` on ``run.lock`` in a run folder, held while a process writes it.
+
+    The OS drops the lock when its process ends, however it ends, so a killed run never leaves a
+    stale lock. The file keeps the holder's pid, for the message another process gets. The
+    file descriptor is close-on-exec, so game worker processes do not inherit the lock.
+    """
+
+    def __init__(self, folder: Path):
+        try:
+            import fcntl
+        except ImportError:
+            raise UserError("training needs a POSIX system (Linux, macOS) to lock its run folder") from None
+        path = folder / LOCK_FILE
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        except OSError as error:
+            raise write_error(path, error) from error
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+            os.close(fd)
+            raise RunLockedError(
+                f"{folder} is in use by another training process (pid {holder}); "
+                f"wait for it to end, or stop it, before starting or resuming this run"
+            ) from None
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        except OSError as error:
+            os.close(fd)
+            raise write_error(path, error) from error
+        self._finalizer = weakref.finalize(self, os.close, fd)
+
+    def release(self) -> None:
+        """Unlock (closing the file is what unlocks); safe to call more than once."""
+        self._finalizer()
+
+
+def _is_run_file(name: str) -> bool:
+    return name in (CONFIG_FILE, METRICS_FILE) or bool(_CHECKPOINT_FILE.match(name))
+
+
+class RunDir:
+    """One run's folder. Build it with ``create`` (a new run) or ``open`` (resume, evaluate).
+
+    A run that writes the folder (``create``, ``open`` not ``read_only``) holds its lock
+    (:class:`RunLock`) until ``close``. A folder opened ``read_only`` (for evaluation) is only
+    read: nothing is created, locked or written in it, so a read-only copy of a run works, and
+    ``metrics`` is None.
+    """
+
+    def __init__(self, path: Path, config: Config, read_only: bool = False, lock: RunLock | None = None):
         self.path = path
         self.config = config
+        self.read_only = read_only
+        self.metrics: MetricsWriter | None = None
+        self._lock = lock
+        if read_only:
+            return
         self.checkpoints.mkdir(exist_ok=True)
         self.tensorboard.mkdir(exist_ok=True)
         self.metrics = MetricsWriter(self.metrics_path, metric_columns(config.game.n_teachers))
@@ -196,31 +272,108 @@ class RunDir:
     def tensorboard(self) -> Path:
         return self.path / TENSORBOARD_DIR
 
-    @classmethod
-    def create(cls, path: str | Path, config: Config) -> "RunDir":
-        """Make a new run folder and save ``config`` in it; refuse a folder that holds a run."""
+    @staticmethod
+    def check_new(path: str | Path) -> bool:
+        """Raise :class:`RunExistsError` unless a new run may start in ``path``; writes nothing.
+
+        Returns True when the folder holds an earlier attempt that ended before its first
+        checkpoint (a ``config.yaml`` that reads as a run config, no checkpoint): such a folder
+        cannot be resumed, so a new run starts again in it (``create`` clears the attempt).
+        A folder with checkpoints is a run; checkpoints without a ``config.yaml`` belong to a run
+        whose config is gone, and are never mixed with a new run's.
+        """
         path = Path(path)
         if path.exists() and not path.is_dir():
-            raise FileExistsError(f"{path} exists and is not a folder; pick another --out")
-        held = [name for name in (CONFIG_FILE, METRICS_FILE) if (path / name).exists()]
-        if held:
-            raise FileExistsError(
-                f"{path} already holds a run ({', '.join(held)}); use --resume to continue it "
-                f"or another --out for a new run"
+            raise RunExistsError(f"{path} exists and is not a folder; pick another --out")
+        if not path.is_dir():
+            return False
+        checkpoints = _checkpoint_files(path / CHECKPOINT_DIR)
+        has_config = (path / CONFIG_FILE).is_file()
+        if checkpoints and has_config:
+            raise RunExistsError(
+                f"{path} already holds a run (checkpoint after episode {checkpoints[-1][0]}); "
+                f"use --resume to continue it or another --out for a new run"
             )
-        path.mkdir(parents=True, exist_ok=True)
-        save_config(config, path / CONFIG_FILE)
-        return cls(path, config)
+        if checkpoints:
+            raise RunExistsError(
+                f"{path / CHECKPOINT_DIR} holds checkpoints of an earlier run, but {path} has no "
+                f"{CONFIG_FILE}: move them away or pick another --out"
+            )
+        if not has_config:
+            if (path / METRICS_FILE).exists():
+                raise RunExistsError(
+                    f"{path} already holds a run ({METRICS_FILE} without {CONFIG_FILE}); "
+                    f"pick another --out for a new run"
+                )
+            return False
+        try:
+            _read_run_config(path)
+        except (UserError, ConfigError) as error:
+            raise RunExistsError(
+                f"{path} holds a {CONFIG_FILE} that is not a readable run config ({error}); "
+                f"pick another --out"
+            ) from error
+        return True
 
     @classmethod
-    def open(cls, path: str | Path) -> "RunDir":
-        """Open an existing run folder with the config saved in it."""
+    def create(cls, path: str | Path, config: Config) -> "RunDir":
+        """Make a new run folder, lock it and save ``config`` in it; refuse a folder that holds a run.
+
+        The check is made again under the lock, so two runs started at once on one folder cannot
+        both create it: the second gets :class:`RunLockedError` or :class:`RunExistsError`.
+        """
+        path = Path(path)
+        cls.check_new(path)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise write_error(path, error) from error
+        lock = RunLock(path)
+        try:
+            if cls.check_new(path):
+                logger.warning("%s holds an attempt that ended before its first checkpoint: "
+                               "starting the run again in it", path)
+                _clear_attempt(path)
+            _remove_stale_files(path)
+            save_config(config, path / CONFIG_FILE)
+            return cls(path, config, lock=lock)
+        except BaseException:
+            lock.release()
+            raise
+
+    @classmethod
+    def open(cls, path: str | Path, read_only: bool = False) -> "RunDir":
+        """Open an existing run folder with the config saved in it (``read_only``: see the class).
+
+        Opened for writing, the folder is locked and the temp files of writes a crash cut short
+        are deleted.
+        """
         path = Path(path)
         if not path.is_dir():
-            raise FileNotFoundError(f"run folder not found: {path}")
+            raise RunNotFoundError(f"run folder not found: {path}")
         if not (path / CONFIG_FILE).is_file():
-            raise FileNotFoundError(f"{path} is not a run folder: {CONFIG_FILE} is missing")
-        return cls(path, read_config(path / CONFIG_FILE))
+            raise RunNotFoundError(f"{path} is not a run folder: {CONFIG_FILE} is missing")
+        if read_only:
+            return cls(path, _read_run_config(path), read_only=True)
+        lock = RunLock(path)
+        try:
+            config = _read_run_config(path)
+            _remove_stale_files(path)
+            return cls(path, config, lock=lock)
+        except BaseException:
+            lock.release()
+            raise
+
+    def close(self) -> None:
+        """Release the folder's lock (a run holds it from ``create`` / ``open`` until here)."""
+        if self._lock is not None:
+            self._lock.release()
+
+    def __enter__(self) -> "RunDir":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def checkpoint_path(self, episode: int) -> Path:
         """Where the checkpoint taken after ``episode`` episodes goes."""
@@ -228,11 +381,63 @@ class RunDir:
             raise ValueError(f"episode must be >= 0, got {episode}")
         return self.checkpoints / f"episode_{episode:08d}.pt"
 
+    def checkpoint_files(self) -> list[tuple[int, Path]]:
+        """(episode, path) of every checkpoint, oldest first (by episode, not by name)."""
+        return _checkpoint_files(self.checkpoints)
+
     def latest_checkpoint(self) -> tuple[int, Path] | None:
         """The (episode, path) of the newest checkpoint, or None when there is none."""
-        found = []
-        for file in self.checkpoints.iterdir():
-            match = _CHECKPOINT_NAME.match(file.name)
-            if match and file.is_file():
-                found.append((int(match.group(1)), file))
-        return max(found) if found else None
+        found = self.checkpoint_files()
+        return found[-1] if found else None
+
+
+def _checkpoint_files(folder: Path) -> list[tuple[int, Path]]:
+    if not folder.is_dir():
+        return []
+    found = []
+    for file in folder.iterdir():
+        match = _CHECKPOINT_NAME.match(file.name)
+        if match and file.is_file():
+            found.append((int(match.group(1)), file))
+    return sorted(found)
+
+
+def _read_run_config(path: Path) -> Config:
+    file = path / CONFIG_FILE
+    try:
+        return read_config(file)
+    except UnicodeDecodeError as error:
+        raise RunNotFoundError(f"{file} is not a text (UTF-8) config file: {error}") from error
+
+
+def _clear_attempt(path: Path) -> None:
+    """Remove what an attempt without a checkpoint left: its metrics rows and TensorBoard events."""
+    (path / METRICS_FILE).unlink(missing_ok=True)
+    tensorboard = path / TENSORBOARD_DIR
+    if tensorboard.is_dir():
+        for events in tensorboard.rglob("events.out.tfevents.*"):
+            events.unlink()
+
+
+def _remove_stale_files(path: Path) -> None:
+    """Delete the temp files of writes a crash cut short, and checksums whose checkpoint is gone.
+
+    Only called under the folder's lock: no other process is writing, so every such file is stale.
+    """
+    removed = 0
+    freed = 0
+    for folder in (path, path / CHECKPOINT_DIR):
+        if not folder.is_dir():
+            continue
+        for file in folder.iterdir():
+            temp = _TEMP_FILE.match(file.name)
+            stale = temp is not None and _is_run_file(temp.group(1))
+            if not stale and file.name.endswith(CHECKSUM_SUFFIX):
+                stale = bool(_CHECKPOINT_FILE.match(file.name)) and not file.with_suffix("").exists()
+            if stale and file.is_file():
+                freed += file.stat().st_size
+                file.unlink()
+                removed += 1
+    if removed:
+        logger.info("%s: removed %d temp file(s) left by an interrupted write (%.1f MB)",
+                    path, removed, freed / 1e6)

@@ -17,19 +17,26 @@ The algorithm (``docs/method.md``), as the loop below runs it:
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import logging
+import math
+import os
 import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from tensorboard.compat.proto.event_pb2 import Event, SessionLog
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
-from amtc.experiment.builders import evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
-from amtc.experiment.checkpoint import load_checkpoint, save_checkpoint
-from amtc.experiment.config import Config, resolve_device
+from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
+from amtc.envs.observations import student_space, teacher_space
+from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
+                                        save_checkpoint, set_aside)
+from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.learning.replay import load_buffer_state_dict
@@ -38,11 +45,15 @@ from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 
 logger = logging.getLogger("amtc.train")
 
 TURNS_PER_BATCH = 32
 """Turns each game takes per collector batch."""
+
+EXTENSIBLE_KEYS = ("episodes",)
+"""The one config key a resumed run may change: its length (``--resume DIR episodes=N``)."""
 
 
 def store(trial: Trial, buffers: dict) -> None:
@@ -76,6 +87,13 @@ def purge_tensorboard_after(tb: TensorboardLogger, episode: int) -> None:
     )
 
 
+def evaluation_line(episode: int, results: dict) -> str:
+    """One log line per evaluation: the held-out and racetrack success rates and distances."""
+    parts = [f"{EVAL_SET_TITLES[name]} success {result.success_rate:.3f} "
+             f"(final distance {result.final_distance:.2f} m)" for name, result in results.items()]
+    return f"episode {episode}: " + ", ".join(parts)
+
+
 class _StopRequest:
     """Turns SIGINT into a flag read between batches, so the run stops at a clean point."""
 
@@ -95,55 +113,156 @@ class _StopRequest:
         return False
 
 
-def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple[Path, bool]:
-    """Run (or with ``resume``, continue) training; returns the run folder and whether it finished."""
-    if resume:
-        run = RunDir.open(out)
-        config = run.config
-        checkpoint = load_checkpoint(run)
-    else:
-        run = RunDir.create(out, config)
-        checkpoint = None
-    device = resolve_device(config)
-    torch.set_num_threads(config.threads)
-    torch.manual_seed(config.seed)
-    env = make_env(config)
-    agents = make_agents(config, device)
-    buffers = make_buffers(config)
-    eval_sets = make_eval_sets(config)
-    assembler = TrialAssembler(config.collector.num_envs)
-    state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
-                       next_eval=config.eval.every_episodes,
-                       next_checkpoint=config.log.checkpoint_every_episodes)
-    if checkpoint is not None:
-        for group, agent in agents.items():
-            agent.load_state_dict(checkpoint["agents"][group])
-        for group, buffer in buffers.items():
-            load_buffer_state_dict(buffer, checkpoint["buffers"][group])
-        env.load_state_dict(checkpoint["env"])
-        assembler.load_state_dict(checkpoint["assembler"])
-        state = TrainState.from_state_dict(checkpoint["state"])
-        run.metrics.truncate_after(state.episodes)
-        logger.info("resuming %s after episode %d", run.path, state.episodes)
-    policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
-                              config.game.n_teachers, device=device)
-    collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
-    if checkpoint is not None:
-        policy.load_memory_state_dict(checkpoint["exploration_memory"])
-        torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
-    tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
-    if tb is not None and checkpoint is not None:
-        purge_tensorboard_after(tb, state.episodes)
-    bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
-               disable=not config.log.progress_bar)
+def _replay_bytes(config: Config, groups) -> int:
+    """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``)."""
+    def size(space) -> int:
+        return sum(int(np.prod(part.shape)) * part.dtype.itemsize for part in space.spaces.values())
+
+    action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
+    per_group = {"trace": size(student_space()) + action}
+    total = 0
+    for group in groups:
+        if group in per_group:
+            total += per_group[group]
+        elif group == STUDENT_GROUP:
+            total += 2 * size(student_space()) + action + step + 8  # + int64 teacher index
+        else:
+            total += 2 * size(teacher_space()) + action + step
+    return total * config.td3.buffer_size
+
+
+def _check_memory(config: Config, groups) -> None:
+    """Refuse replay buffers that cannot fit in this machine's memory, before anything is written."""
+    needed = _replay_bytes(config, groups)
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > physical:
+        raise ConfigError(
+            f"td3.buffer_size={config.td3.buffer_size} needs about {needed / 1e9:.1f} GB for "
+            f"{len(groups)} replay buffers, more than this machine's {physical / 1e9:.1f} GB of memory"
+        )
+
+
+def _build(config: Config, device, cleanup: contextlib.ExitStack):
+    """The env, agents, buffers and held-out goals of a run. A value the env or a network
+    rejects (a layout that cannot be drawn, a kernel that does not fit the map) is a
+    ``ConfigError``: a new run meets it before its folder exists."""
+    try:
+        buffers = make_buffers(config)
+        _check_memory(config, list(buffers))
+        env = make_env(config)
+        cleanup.callback(env.close)
+        agents = make_agents(config, device)
+        eval_sets = make_eval_sets(config)
+    except ValueError as error:
+        if isinstance(error, ConfigError):
+            raise
+        raise ConfigError(f"the run cannot be built from this config: {error}") from error
+    return env, agents, buffers, eval_sets
+
+
+def _end_reached(config: Config, episodes: int, env_steps: int) -> bool:
+    return episodes >= config.episodes or (config.env_steps is not None and env_steps >= config.env_steps)
+
+
+def _resume_point(run: RunDir, episodes: int | None) -> tuple[Config, LoadedCheckpoint | None]:
+    """The config and checkpoint a resumed run continues from; no checkpoint when it is finished.
+
+    The config must be the checkpoint's, but for ``episodes`` (from the argument or an edited
+    ``config.yaml``): that extends a run, and is saved in ``config.yaml``.
+    """
+    loaded = load_checkpoint(run)
+    config = run.config if episodes is None else dataclasses.replace(run.config, episodes=episodes)
+    check_same_config(config, loaded, allowed=EXTENSIBLE_KEYS)
+    done, steps = loaded.data["state"]["episodes"], loaded.data["state"]["env_steps"]
+    if _end_reached(config, done, steps):
+        if config.episodes != loaded.data["config"]["episodes"]:
+            raise CheckpointError(
+                f"episodes={config.episodes} does not extend the run: it has reached its end "
+                f"(episodes={config.episodes}, env_steps={config.env_steps}) with {done} episodes"
+            )
+        logger.info("%s finished after %d episodes; nothing to do. To train on: "
+                    "python -m amtc.train --resume %s episodes=N (N > %d)", run.path, done, run.path, done)
+        return config, None
+    set_aside(loaded.rejected)
+    if config != run.config:
+        logger.info("extending %s to %d episodes", run.path, config.episodes)
+        save_config(config, run.config_path)
+        run.config = config
+    return config, loaded
+
+
+def train(config: Config | None, out: str | Path, resume: bool = False,
+          episodes: int | None = None) -> tuple[Path, bool]:
+    """Run (or with ``resume``, continue) training; returns the run folder and whether it finished.
+
+    ``episodes`` (resume only) extends the run to that many episodes. A resumed run that has
+    finished changes nothing and returns at once. Everything the config decides is built before
+    a new run's folder is made, so a bad value leaves no folder behind. The env, its worker
+    processes and the folder's lock are released however the run ends.
+    """
+    cleanup = contextlib.ExitStack()
+    try:
+        if resume:
+            run = RunDir.open(out)
+            cleanup.callback(run.close)
+            config, checkpoint = _resume_point(run, episodes)
+            if checkpoint is None:
+                cleanup.close()
+                return run.path, True
+            checkpoint = checkpoint.data
+        else:
+            if episodes is not None:
+                raise ValueError("episodes extends a resumed run; a new run takes it in its config")
+            RunDir.check_new(out)
+            checkpoint = None
+        device = resolve_device(config)
+        torch.set_num_threads(config.threads)
+        torch.manual_seed(config.seed)
+        env, agents, buffers, eval_sets = _build(config, device, cleanup)
+        if not resume:
+            run = RunDir.create(out, config)
+            cleanup.callback(run.close)
+        assembler = TrialAssembler(config.collector.num_envs)
+        state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
+                           next_eval=config.eval.every_episodes,
+                           next_checkpoint=config.log.checkpoint_every_episodes)
+        if checkpoint is not None:
+            for group, agent in agents.items():
+                agent.load_state_dict(checkpoint["agents"][group])
+            for group, buffer in buffers.items():
+                load_buffer_state_dict(buffer, checkpoint["buffers"][group])
+            env.load_state_dict(checkpoint["env"])
+            assembler.load_state_dict(checkpoint["assembler"])
+            state = TrainState.from_state_dict(checkpoint["state"])
+            run.metrics.truncate_after(state.episodes)
+            logger.info("resuming %s after episode %d", run.path, state.episodes)
+        policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
+                                  config.game.n_teachers, device=device)
+        collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
+        cleanup.callback(collector.shutdown)
+        if checkpoint is not None:
+            policy.load_memory_state_dict(checkpoint["exploration_memory"])
+            torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
+        tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
+        if tb is not None and checkpoint is not None:
+            purge_tensorboard_after(tb, state.episodes)
+        bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
+                   disable=not config.log.progress_bar)
+        cleanup.callback(bar.close)
+    except BaseException:
+        cleanup.close()
+        raise
     started = time.perf_counter() - state.wall_time
     finished = False
 
-    with _StopRequest() as stop_request:
+    with cleanup, _StopRequest() as stop_request:
         for batch in collector:
             state.env_steps += batch.numel()
-            state.teacher_steps += int((batch["phase"] == 0).sum())
-            state.student_steps += int((batch["phase"] == 1).sum())
+            state.teacher_steps += int((batch["phase"] == TEACHER_PHASE).sum())
+            state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
             trials = assembler.add(batch)
             for trial in trials:
                 store(trial, buffers)
@@ -166,13 +285,13 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
             if state.warming_up and state.episodes >= config.collector.warmup_episodes:
                 state.warming_up = False
                 policy.policies = make_policies(config, agents, explore=True)
-            finished = state.episodes >= config.episodes or (
-                config.env_steps is not None and state.env_steps >= config.env_steps)
+            finished = _end_reached(config, state.episodes, state.env_steps)
             if state.episodes >= state.next_eval or finished:
                 every = config.eval.every_episodes
                 state.next_eval = (state.episodes // every + 1) * every
                 results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device)
                 state.last_success = results["train"].success_rate
+                logger.info("%s", evaluation_line(state.episodes, results))
                 row = state.metrics_row(results)
                 run.metrics.append(row)
                 state.losses.clear()
@@ -183,12 +302,9 @@ def train(config: Config | None, out: str | Path, resume: bool = False) -> tuple
             if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
                 every = config.log.checkpoint_every_episodes
                 state.next_checkpoint = (state.episodes // every + 1) * every
-                save_checkpoint(run, state, agents, buffers, env, assembler, policy)
-            bar.set_postfix(success=f"{state.last_success:.2f}",
+                save_checkpoint(run, state, agents, buffers, env, assembler, policy, finished=finished)
+            bar.set_postfix(success="-" if math.isnan(state.last_success) else f"{state.last_success:.2f}",
                             steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
             if finished or stop_request.requested:
                 break
-    bar.close()
-    collector.shutdown()
-    env.close()
     return run.path, finished

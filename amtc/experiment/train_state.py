@@ -10,6 +10,7 @@ import numpy as np
 
 from amtc.experiment.evaluation import EvalResult
 from amtc.learning.trials import Trial
+from amtc.envs.rules import has_teachers
 
 
 def _mean(values) -> float | None:
@@ -57,7 +58,7 @@ class TrainState:
 
     def record(self, trial: Trial, curriculum: str) -> None:
         self.student_rewards.append(trial.record.student_reward)
-        if curriculum != "none":
+        if has_teachers(curriculum):
             self.teacher_rewards[trial.record.teacher_index].append(trial.record.teacher_reward)
         self.goal_distances.append(trial.record.goal_distance)
 

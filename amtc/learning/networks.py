@@ -10,7 +10,7 @@ through one ReLU linear layer; the two are concatenated and an MLP head maps the
 - Critic Q(s, a): the action is concatenated to the state before the state MLP; the head ends
   in one number. TorchRL's ``TD3Loss`` makes the twin critics (two parameter copies).
 
-Two presets (``NetworkConfig``). Sizes for a 75 x 75 map, C channels, state size S:
+Two presets (``NetworkSpec``). Sizes for a 75 x 75 map, C channels, state size S:
 
 ``PAPER``, our reading of the size of the paper code's networks (a Nature-DQN-like encoder)::
 
@@ -63,14 +63,14 @@ ACTION_DIM = 2
 
 
 @dataclass(frozen=True)
-class NetworkConfig:
+class NetworkSpec:
     """Layer sizes of the actor and the critic (both use the same encoder and head sizes)."""
 
     conv_channels: tuple[int, ...]
-    kernel_sizes: tuple[int, ...]
+    kernels: tuple[int, ...]
     strides: tuple[int, ...]
     state_hidden: int
-    head_hidden: tuple[int, ...]
+    head: tuple[int, ...]
     map_pool: int = 1
     """Max-pool the map by this factor before the convolutions (1: none); max keeps every occupied
     pixel, so obstacles, the car and the goal survive at the coarser resolution."""
@@ -78,54 +78,54 @@ class NetworkConfig:
     """Also feed the state MLP the velocity and (for the student) the goal in the car's own frame."""
 
     def __post_init__(self):
-        for name in ("conv_channels", "kernel_sizes", "strides", "head_hidden"):
+        for name in ("conv_channels", "kernels", "strides", "head"):
             values = getattr(self, name)
             if not isinstance(values, tuple) or not all(
                 isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in values
             ):
-                raise ValueError(f"NetworkConfig.{name} must be a tuple of positive ints, got {values!r}")
+                raise ValueError(f"NetworkSpec.{name} must be a tuple of positive ints, got {values!r}")
         if not self.conv_channels:
-            raise ValueError("NetworkConfig.conv_channels must name at least one conv layer")
-        if not len(self.conv_channels) == len(self.kernel_sizes) == len(self.strides):
+            raise ValueError("NetworkSpec.conv_channels must name at least one conv layer")
+        if not len(self.conv_channels) == len(self.kernels) == len(self.strides):
             raise ValueError(
-                "NetworkConfig.conv_channels, kernel_sizes and strides must have the same length, got "
-                f"{len(self.conv_channels)}, {len(self.kernel_sizes)} and {len(self.strides)}"
+                "NetworkSpec.conv_channels, kernels and strides must have the same length, got "
+                f"{len(self.conv_channels)}, {len(self.kernels)} and {len(self.strides)}"
             )
         for name in ("state_hidden", "map_pool"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
-                raise ValueError(f"NetworkConfig.{name} must be a positive int, got {value!r}")
+                raise ValueError(f"NetworkSpec.{name} must be a positive int, got {value!r}")
         if not isinstance(self.car_frame, bool):
-            raise ValueError(f"NetworkConfig.car_frame must be a bool, got {self.car_frame!r}")
+            raise ValueError(f"NetworkSpec.car_frame must be a bool, got {self.car_frame!r}")
 
     def map_output_size(self, map_size: int = MAP_SIZE) -> int:
         """Side of the last conv layer's output; ValueError if the stack does not fit the map."""
         if map_size % self.map_pool:
-            raise ValueError(f"NetworkConfig.map_pool ({self.map_pool}) must divide the map size ({map_size})")
+            raise ValueError(f"NetworkSpec.map_pool ({self.map_pool}) must divide the map size ({map_size})")
         size = map_size // self.map_pool
-        for kernel, stride in zip(self.kernel_sizes, self.strides):
+        for kernel, stride in zip(self.kernels, self.strides):
             if size < kernel:
                 raise ValueError(
-                    f"conv kernels {self.kernel_sizes} with strides {self.strides} do not fit a "
+                    f"conv kernels {self.kernels} with strides {self.strides} do not fit a "
                     f"{map_size} x {map_size} map"
                 )
             size = (size - kernel) // stride + 1
         return size
 
 
-PAPER = NetworkConfig(
+PAPER = NetworkSpec(
     conv_channels=(32, 64, 64),
-    kernel_sizes=(8, 4, 3),
+    kernels=(8, 4, 3),
     strides=(4, 2, 1),
     state_hidden=64,
-    head_hidden=(256, 256),
+    head=(256, 256),
 )
-LIGHT = NetworkConfig(
+LIGHT = NetworkSpec(
     conv_channels=(16, 32),
-    kernel_sizes=(8, 4),
+    kernels=(8, 4),
     strides=(4, 2),
     state_hidden=64,
-    head_hidden=(128, 128),
+    head=(128, 128),
 )
 PRESETS = {"paper": PAPER, "light": LIGHT}
 
@@ -192,7 +192,7 @@ class MapStateEncoder(nn.Module):
     Accepts any leading batch dimensions (none for a single observation).
     """
 
-    def __init__(self, *, state_dim: int, map_channels: int, network: NetworkConfig, extra_dim: int = 0,
+    def __init__(self, *, state_dim: int, map_channels: int, network: NetworkSpec, extra_dim: int = 0,
                  map_size: int = MAP_SIZE):
         super().__init__()
         if state_dim <= 0 or map_channels <= 0 or extra_dim < 0:
@@ -202,7 +202,7 @@ class MapStateEncoder(nn.Module):
             )
         layers: list[nn.Module] = []
         in_channels = map_channels
-        for channels, kernel, stride in zip(network.conv_channels, network.kernel_sizes, network.strides):
+        for channels, kernel, stride in zip(network.conv_channels, network.kernels, network.strides):
             layers += [nn.Conv2d(in_channels, channels, kernel, stride), nn.ReLU()]
             in_channels = channels
         self.conv = nn.Sequential(*layers, nn.Flatten())
@@ -236,7 +236,7 @@ class ConvActor(nn.Module):
         *,
         state_dim: int,
         map_channels: int,
-        network: NetworkConfig,
+        network: NetworkSpec,
         action_low: torch.Tensor,
         action_high: torch.Tensor,
         map_size: int = MAP_SIZE,
@@ -249,7 +249,7 @@ class ConvActor(nn.Module):
         self.encoder = MapStateEncoder(
             state_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size
         )
-        self.head = _mlp(self.encoder.out_features, network.head_hidden, action_low.numel())
+        self.head = _mlp(self.encoder.out_features, network.head, action_low.numel())
         self.register_buffer("action_low", action_low)
         self.register_buffer("action_high", action_high)
 
@@ -266,7 +266,7 @@ class ConvCritic(nn.Module):
         *,
         state_dim: int,
         map_channels: int,
-        network: NetworkConfig,
+        network: NetworkSpec,
         action_dim: int = ACTION_DIM,
         map_size: int = MAP_SIZE,
     ):
@@ -275,7 +275,7 @@ class ConvCritic(nn.Module):
             state_dim=state_dim, map_channels=map_channels, network=network, extra_dim=action_dim,
             map_size=map_size,
         )
-        self.head = _mlp(self.encoder.out_features, network.head_hidden, 1)
+        self.head = _mlp(self.encoder.out_features, network.head, 1)
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.head(self.encoder(state, occupancy, action))
@@ -285,7 +285,7 @@ def make_actor(
     *,
     state_dim: int,
     map_channels: int,
-    network: NetworkConfig = LIGHT,
+    network: NetworkSpec = LIGHT,
     action_spec: Bounded | None = None,
     device: torch.device | str | None = None,
 ) -> TensorDictModule:
@@ -306,7 +306,7 @@ def make_critic(
     *,
     state_dim: int,
     map_channels: int,
-    network: NetworkConfig = LIGHT,
+    network: NetworkSpec = LIGHT,
     action_dim: int = ACTION_DIM,
     device: torch.device | str | None = None,
 ) -> ValueOperator:

@@ -27,7 +27,7 @@ from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from amtc.learning.networks import LIGHT, NetworkConfig, make_action_spec, make_actor, make_critic
+from amtc.learning.networks import LIGHT, NetworkSpec, make_action_spec, make_actor, make_critic
 from amtc.learning.bc_loss import BCLoss
 from amtc.envs.world import TIME_STEP
 
@@ -234,7 +234,7 @@ def make_agent(
     *,
     state_dim: int,
     map_channels: int,
-    network: NetworkConfig = LIGHT,
+    network: NetworkSpec = LIGHT,
     hyperparameters: TD3Hyperparameters = TD3Hyperparameters(),
     bc_target: str | None = None,
     bc_weight: float = 0.0,

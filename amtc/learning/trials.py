@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict
+from amtc.envs.rules import TEACHER_PHASE
 
 
 @dataclass
@@ -68,7 +69,7 @@ def _transitions(rows: TensorDict, group: str, reward: torch.Tensor, terminated:
 def split_trial(rows: TensorDict) -> Trial:
     """Transitions of one complete trial: ``rows`` [L] in time order, the last ending it."""
     end = rows[-1]
-    teacher_mask = rows["phase"] == 0
+    teacher_mask = rows["phase"] == TEACHER_PHASE
     student_rows = rows[~teacher_mask]
     teacher_rows = rows[teacher_mask]
     length = student_rows.shape[0]

@@ -29,6 +29,7 @@ from torchrl.envs import EnvBase
 from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.rollout.shards import NEXT_TRIAL, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory
 from amtc.rollout.rows import row_spec, slice_views, stack_rows, view_arrays, view_bytes
+from amtc.envs.rules import CURRICULA, NO_CURRICULUM, TEACHERS
 
 class TeacherStudentBatchEnv(EnvBase):
     """``num_games`` teacher-student games as one TorchRL env of batch size ``[num_games]``.
@@ -38,12 +39,12 @@ class TeacherStudentBatchEnv(EnvBase):
     of the shards runs on several cores at once. The rows are the same for any ``processes``.
     """
 
-    def __init__(self, num_games: int, curriculum: str = "teachers", seed: int = 0,
+    def __init__(self, num_games: int, curriculum: str = TEACHERS, seed: int = 0,
                  device: str | torch.device = "cpu", processes: int = 1, **game_kwargs: Any):
         if num_games < 1:
             raise ValueError(f"num_games must be >= 1, got {num_games}")
-        if curriculum not in ("teachers", "random", "none"):
-            raise ValueError(f"curriculum must be teachers, random or none, got {curriculum!r}")
+        if curriculum not in CURRICULA:
+            raise ValueError(f"curriculum must be one of {', '.join(CURRICULA)}, got {curriculum!r}")
         if isinstance(processes, bool) or not isinstance(processes, int) or not 1 <= processes <= num_games:
             raise ValueError(f"processes must be an int in [1, num_games = {num_games}], got {processes!r}")
         super().__init__(batch_size=torch.Size([num_games]), device=device)
@@ -65,7 +66,7 @@ class TeacherStudentBatchEnv(EnvBase):
         finally:
             if memory_fd is not None:
                 os.close(memory_fd)
-        if curriculum == "none":
+        if curriculum == NO_CURRICULUM:
             self.n_teachers, self._n_trials = 1, no_curriculum_kwargs(game_kwargs)[0]
         else:
             self.n_teachers = self._shards[0].games[0].n_teachers
@@ -116,7 +117,7 @@ class TeacherStudentBatchEnv(EnvBase):
     def _reset_request(self, index: int) -> int | str:
         """A new seed for game ``index``, or the next goal of a no-curriculum episode."""
         trial = self._rows[index].get("trial", 0)
-        if self.curriculum == "none" and 0 < trial < self._n_trials:
+        if self.curriculum == NO_CURRICULUM and 0 < trial < self._n_trials:
             return NEXT_TRIAL
         seed = self._seed + 1_000_003 * index + self._resets
         self._resets += 1

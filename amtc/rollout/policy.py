@@ -15,6 +15,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from amtc.envs.rules import TEACHER_PHASE
 
 _POLICY_IO_KEYS = {"state", "occupancy", "is_init", "action"}
 """What a policy reads and writes; any other entry it writes is its memory."""
@@ -98,7 +99,7 @@ class CurriculumPolicy(TensorDictModuleBase):
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         phase = tensordict["phase"]
         # One integer per row: the acting teacher's index, or n_teachers for the student.
-        acting = torch.where(phase == 0, tensordict["teacher_index"], self.n_teachers)
+        acting = torch.where(phase == TEACHER_PHASE, tensordict["teacher_index"], self.n_teachers)
         action = torch.zeros(*phase.shape, 2, device=phase.device)
         for k in range(self.n_teachers):
             self._act(teacher_group(k), "teacher", tensordict, (acting == k).nonzero().view(-1), action)

@@ -82,6 +82,17 @@ def slice_views(views: Views, start: int, stop: int) -> Views:
             for group, arrays in views.items()}
 
 
+def turn_row(turn, *, teacher_observed: bool, student_observed: bool) -> dict:
+    """A game's row before its turn is played: ``turn`` (phase, teacher index, trial, is_init),
+    which views were observed, and the outcome fields neutral (a step that ends a trial sets them)."""
+    return {
+        "teacher": teacher_observed, "student": student_observed, "phase": turn.phase,
+        "teacher_index": turn.teacher_index, "trial": turn.trial, "is_init": turn.is_init,
+        "trial_done": False, "success": False, "episode_done": False, "student_reward": 0.0,
+        "teacher_reward": 0.0, "final_distance": 0.0,
+    }
+
+
 def row_spec(num_games: int, device) -> Composite:
     maps = lambda channels: Bounded(  # noqa: E731
         0, 1, shape=(num_games, channels, MAP_PIXELS, MAP_PIXELS), dtype=torch.uint8, device=device

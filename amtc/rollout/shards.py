@@ -28,15 +28,45 @@ import traceback
 import weakref
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from amtc.envs import teacher_student_v0
 from amtc.envs.goal_reaching import GoalReachingEnv
-from amtc.rollout.rows import Views, slice_views, view_arrays, view_bytes
+from amtc.envs.rules import NO_CURRICULUM, STUDENT_PHASE, TEACHER_PHASE
+from amtc.rollout.rows import Views, slice_views, turn_row, view_arrays, view_bytes
 
 STUDENT = teacher_student_v0.STUDENT
+
+
+class Turn(NamedTuple):
+    """The turn a game is about to play: its phase, the trial's teacher, the trial, and whether
+    it is the acting agent's first turn of the trial."""
+
+    phase: int
+    teacher_index: int
+    trial: int
+    is_init: bool
+
+
+def next_turn(game: teacher_student_v0.raw_env) -> Turn:
+    """The turn to come, from the game's AEC API alone: whose turn it is (``agent_selection``) and
+    the info of the turn just played (after ``reset``, the info of the first turn).
+
+    Once the episode is over, the last turn played.
+    """
+    played = game.infos[STUDENT]
+    if played["phase_step"] == 0:
+        return Turn(played["phase"], played["teacher"], played["trial"], True)
+    if all(game.terminations.values()):
+        return Turn(played["phase"], played["teacher"], played["trial"], False)
+    if game.agent_selection == STUDENT:
+        return Turn(STUDENT_PHASE, played["teacher"], played["trial"], played["phase"] != STUDENT_PHASE)
+    teacher = game.teachers.index(game.agent_selection)
+    if played["trial_done"]:
+        return Turn(TEACHER_PHASE, teacher, played["trial"] + 1, True)
+    return Turn(TEACHER_PHASE, teacher, played["trial"], False)
 
 NEXT_TRIAL = "next trial"
 """A reset request of a no-curriculum game between two goals of an episode (no new seed)."""
@@ -106,39 +136,38 @@ class GameShard:
     def __init__(self, count: int, curriculum: str, game_kwargs: dict[str, Any], views: Views):
         self.curriculum = curriculum
         self.views = views
-        if curriculum == "none":
+        if curriculum == NO_CURRICULUM:
             n_trials, kwargs = no_curriculum_kwargs(game_kwargs)
             self.games = [GoalGame(n_trials, **kwargs) for _ in range(count)]
         else:
             self.games = [teacher_student_v0.raw_env(**game_kwargs) for _ in range(count)]
         self._result: tuple[str, Any] | None = None
 
-    def _observe(self, index: int, phases: set[int]) -> dict[str, Any]:
-        """The row of one game as it stands now (outcome fields neutral), its views written out.
+    def _observe(self, index: int, turn: Turn, phases: set[int]) -> dict[str, Any]:
+        """The row of one game before ``turn`` is played (outcome fields neutral), its views
+        written out.
 
-        Only the views of ``phases`` (0 teacher, 1 student) are observed; the other is marked
-        unobserved (zeros in the batch): observing both every turn cost about 25 us a turn, for
-        maps that nothing reads.
+        Only the views of ``phases`` are observed; the other is marked unobserved (zeros in the
+        batch): observing both every turn cost about 25 us a turn, for maps that nothing reads.
         """
         game = self.games[index]
-        if self.curriculum == "none":
-            student = game.observation
-            teacher = None
-            phase, teacher_index = 1, 0
+        if self.curriculum == NO_CURRICULUM:
+            student, teacher = game.observation, None
         else:
-            phase, teacher_index = game.phase, game.teacher_index
-            teacher = game.observe(game.teachers[teacher_index]) if 0 in phases else None
-            student = game.observe(STUDENT) if 1 in phases else None
+            teacher = game.observe(game.teachers[turn.teacher_index]) if TEACHER_PHASE in phases else None
+            student = game.observe(STUDENT) if STUDENT_PHASE in phases else None
         for group, view in (("teacher", teacher), ("student", student)):
             if view is not None:
                 self.views[group]["state"][index] = view["state"]
                 self.views[group]["occupancy"][index] = view["occupancy"]
-        return {
-            "teacher": teacher is not None, "student": student is not None, "phase": phase,
-            "teacher_index": teacher_index, "trial": game.trial, "is_init": game.phase_step == 0,
-            "trial_done": False, "success": False, "episode_done": False, "student_reward": 0.0,
-            "teacher_reward": 0.0, "final_distance": 0.0,
-        }
+        return turn_row(turn, teacher_observed=teacher is not None, student_observed=student is not None)
+
+    def _turn(self, index: int) -> Turn:
+        """The turn a game is about to play, read from its public API."""
+        game = self.games[index]
+        if self.curriculum == NO_CURRICULUM:
+            return Turn(STUDENT_PHASE, 0, game.trial, game.phase_step == 0)
+        return next_turn(game)
 
     def reset(self, requests: list[int | str | None]) -> list[dict[str, Any] | None]:
         """Per game: ``None`` leaves it, an int resets it with that seed, :data:`NEXT_TRIAL` moves
@@ -153,7 +182,8 @@ class GameShard:
                 game.next_trial()
             else:
                 game.reset(seed=request)
-            rows.append(self._observe(index, {1 if self.curriculum == "none" else game.phase}))
+            turn = self._turn(index)
+            rows.append(self._observe(index, turn, {turn.phase}))
         return rows
 
     def _step_game(self, index: int, action: np.ndarray) -> tuple[dict[str, Any], bool]:
@@ -163,24 +193,23 @@ class GameShard:
         brings the next goal while ``next`` keeps where the attempt ended.
         """
         game = self.games[index]
-        if self.curriculum == "none":
+        if self.curriculum == NO_CURRICULUM:
             outcome = game.step(action)
-            row = self._observe(index, {1})
+            row = self._observe(index, self._turn(index), {STUDENT_PHASE})
             row.update(trial_done=outcome["trial_done"], success=outcome["success"],
                        student_reward=outcome["student_reward"], final_distance=outcome["distance"],
                        episode_done=game.episode_over)
             return row, outcome["trial_done"]
-        acted = game.phase
-        teacher = game.teachers[game.teacher_index]
         game.step(action)
-        info = game.infos[STUDENT] if game.agents else {}
-        row = self._observe(index, {acted, game.phase})
-        if info.get("trial_done", False):
+        played = game.infos[STUDENT]
+        turn = self._turn(index)
+        row = self._observe(index, turn, {played["phase"], turn.phase})
+        if played["trial_done"]:
             row.update(
-                trial_done=True, success=info["success"],
+                trial_done=True, success=played["success"],
                 student_reward=float(game.rewards[STUDENT]),
-                teacher_reward=float(game.rewards[teacher]),
-                final_distance=info["distance"],
+                teacher_reward=float(game.rewards[game.teachers[played["teacher"]]]),
+                final_distance=played["distance"],
             )
         episode_over = all(game.terminations.values())
         row["episode_done"] = episode_over

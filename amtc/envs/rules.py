@@ -1,0 +1,51 @@
+"""The rules every part of amtc shares, defined once: what success is, the game's phases, and
+the kinds of curriculum a run can play.
+
+Success: the student reaches a goal when, after one of its steps, the car's position (its base,
+see :class:`amtc.envs.world.CarWorld`) lies within ``success_radius`` of the goal, boundary
+included. The attempt ends on that step. The teacher-student game, the GoalReaching env and
+evaluation all decide it with :func:`reached`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+TEACHER_PHASE = 0
+"""A trial's first phase: the acting teacher drives to set the goal."""
+
+STUDENT_PHASE = 1
+"""A trial's second phase: the student, restored to the trial's start, drives to the goal."""
+
+TEACHERS = "teachers"
+"""The method: learning teachers set the goals."""
+
+RANDOM_TEACHERS = "random"
+"""Teachers act uniformly at random and never learn; the student still clones their traces."""
+
+NO_CURRICULUM = "none"
+"""No teachers: the student alone on random free-space goals (:mod:`amtc.envs.goal_reaching`)."""
+
+CURRICULA = (TEACHERS, NO_CURRICULUM, RANDOM_TEACHERS)
+
+
+def distance_to_goal(position: Sequence[float], goal: Sequence[float]) -> float:
+    """Straight-line distance (m) from ``position`` (x, y, ...) to ``goal`` (x, y)."""
+    return math.hypot(float(position[0]) - float(goal[0]), float(position[1]) - float(goal[1]))
+
+
+def reached(position: Sequence[float], goal: Sequence[float], success_radius: float) -> tuple[bool, float]:
+    """(success, distance): whether ``position`` is within ``success_radius`` of ``goal``."""
+    distance = distance_to_goal(position, goal)
+    return distance <= success_radius, distance
+
+
+def has_teachers(curriculum: str) -> bool:
+    """Whether the games have teachers (learning or random) that set goals and leave traces."""
+    return curriculum != NO_CURRICULUM
+
+
+def teachers_learn(curriculum: str) -> bool:
+    """Whether the teachers are learning agents with networks, buffers and updates."""
+    return curriculum == TEACHERS
