@@ -29,10 +29,10 @@ from torchrl.envs import PettingZooWrapper
 from torchrl.envs.utils import RandomPolicy
 
 from amtc import teacher_student_v0
-from amtc.rollout.policy import CurriculumPolicy
-from amtc.rollout.collector import make_collector
-from amtc.experiment.config import load_config
 from amtc.experiment.builders import make_agents, make_env, make_policies
+from amtc.experiment.config import load_config
+from amtc.rollout.collector import make_collector
+from amtc.rollout.policy import CurriculumPolicy
 
 
 def _game(turns: int, seed: int) -> float:

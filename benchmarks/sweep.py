@@ -42,8 +42,8 @@ from typing import Callable, Sequence
 import torch
 
 from amtc.experiment.config import config_to_dict, load_config, read_config
-from amtc.experiment.run_dir import CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE
 from amtc.experiment.files import atomic_write_bytes
+from amtc.experiment.run_dir import CHECKPOINT_DIR, CONFIG_FILE, METRICS_FILE
 from benchmarks.stats import read_metrics
 
 REPO = Path(__file__).resolve().parent.parent

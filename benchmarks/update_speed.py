@@ -22,8 +22,8 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from amtc.learning.td3 import TD3Hyperparameters, make_agent
 from amtc.learning.networks import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkSpec, make_action_spec
+from amtc.learning.td3 import TD3Hyperparameters, make_agent
 
 
 def random_batch(*, batch_size: int, state_dim: int, map_channels: int, generator: torch.Generator) -> TensorDict:

@@ -2,10 +2,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.rollout.collector import make_collector
-from amtc.learning.trials import TrialAssembler
 from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make_buffer
+from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
+from amtc.rollout.collector import make_collector
 from uniform_policy import uniform_curriculum_policy
 
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from amtc.rollout.collector import make_collector
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
+from amtc.rollout.collector import make_collector
 from uniform_policy import uniform_curriculum_policy
 
 # Episodes of 2 trials x 11 turns: 3 batches of 8 turns cross an episode end and its reset.

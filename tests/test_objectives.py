@@ -4,8 +4,8 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from amtc.learning.networks import make_actor
 from amtc.learning.bc_loss import BCLoss
+from amtc.learning.networks import make_actor
 
 MAP = 4  # the loss does not care about the map size: tiny maps keep these tests exact and quick
 

@@ -14,9 +14,9 @@ import pytest
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
 from amtc.experiment.run_dir import metric_columns
-from amtc.experiment.cli import train_main as main
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent

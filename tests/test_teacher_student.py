@@ -5,8 +5,8 @@ import pytest
 from gymnasium.utils.env_checker import data_equivalence
 from pettingzoo.test import api_test, render_test, seed_test
 
-from amtc.envs import observations
 from amtc import teacher_student_v0
+from amtc.envs import observations
 from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 

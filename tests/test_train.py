@@ -6,9 +6,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
 from amtc.experiment.run_dir import metric_columns
-from amtc.experiment.cli import train_main as main
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent

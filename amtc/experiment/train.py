@@ -32,10 +32,11 @@ from tensorboard.compat.proto.event_pb2 import Event, SessionLog
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
-from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
 from amtc.envs.observations import student_space, teacher_space
+from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
 from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
                                         save_checkpoint, set_aside)
+from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
@@ -45,7 +46,6 @@ from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
-from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 
 logger = logging.getLogger("amtc.train")
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from amtc.envs.rules import has_teachers
 from amtc.experiment.evaluation import EvalResult
 from amtc.learning.trials import Trial
-from amtc.envs.rules import has_teachers
 
 
 def _mean(values) -> float | None:

@@ -27,9 +27,9 @@ from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
 
-from amtc.learning.networks import LIGHT, NetworkSpec, make_action_spec, make_actor, make_critic
-from amtc.learning.bc_loss import BCLoss
 from amtc.envs.world import TIME_STEP
+from amtc.learning.bc_loss import BCLoss
+from amtc.learning.networks import LIGHT, NetworkSpec, make_action_spec, make_actor, make_critic
 
 
 @dataclass(frozen=True)

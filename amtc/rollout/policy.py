@@ -14,8 +14,8 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from amtc.rollout.rows import STUDENT_GROUP, teacher_group
 from amtc.envs.rules import TEACHER_PHASE
+from amtc.rollout.rows import STUDENT_GROUP, teacher_group
 
 _POLICY_IO_KEYS = {"state", "occupancy", "is_init", "action"}
 """What a policy reads and writes; any other entry it writes is its memory."""
