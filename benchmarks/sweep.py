@@ -19,6 +19,13 @@ with ``python -m amtc.train --resume DIR`` when the trainer has that option and 
 checkpoint, else deleted and started again. A folder whose saved config differs from the one
 the sweep would run is an error, never overwritten. ``OUT/sweep.json`` records the commands,
 the overrides and the budget, for the plots' summary (``python -m benchmarks.plot OUT``).
+
+``--backend ray`` runs each run as a Ray task instead (``benchmarks/ray_backend.py``): on a local
+Ray instance sized to this machine, or with ``--address`` on a cluster whose nodes share OUT.
+Each task asks for ``--cpus-per-run`` CPUs (default: the run's ``collector.processes``) and
+``--gpus-per-run`` GPUs; Ray decides how many run at once. A run that fails (its process or
+node dies, the trainer exits non-zero) is tried again ``--retries`` times, resuming from its
+newest checkpoint. docs/cluster.md says how to run a sweep on a cluster.
 """
 
 from __future__ import annotations
@@ -196,6 +203,21 @@ def _child_env() -> dict[str, str]:
     return env
 
 
+def pending_runs(jobs: Sequence[Job], resume_supported: bool) -> tuple[list[Job], list[tuple[Job, list[str], str]]]:
+    """The finished jobs, and every other one with the command that runs it and how (``new``,
+    ``resume``, or ``unfinished``: a run without a checkpoint, deleted here to start over)."""
+    states = {job: run_state(job) for job in jobs}
+    todo = []
+    for job in jobs:
+        if states[job] == "finished":
+            continue
+        resume = states[job] == "unfinished" and can_resume(job, resume_supported)
+        if states[job] == "unfinished" and not resume:
+            shutil.rmtree(job.path)
+        todo.append((job, job.command(resume), "resume" if resume else states[job]))
+    return [job for job in jobs if states[job] == "finished"], todo
+
+
 Runner = Callable[[Job, list[str]], int]
 """Runs one job's command to its end; returns its exit status."""
 
@@ -244,6 +266,38 @@ class SubprocessRunner:
                 process.wait()
 
 
+@dataclass(frozen=True)
+class RunReport:
+    """One run's line in the sweep's final table."""
+
+    job: Job
+    outcome: str
+    attempts: int
+    seconds: float | None
+    where: str
+    error: str
+
+
+def final_table(reports: Sequence[RunReport]) -> str:
+    """One line per run: what became of it, its attempts and time, where it ran, how far it got
+    (its last metrics row) and, for a failed run, its error."""
+    header = ("run", "outcome", "attempts", "time", "where", "env steps", "success", "error")
+    rows = [header]
+    for report in reports:
+        steps = success = "-"
+        metrics = report.job.path / METRICS_FILE
+        if metrics.is_file():
+            columns = read_metrics(metrics)
+            if columns.get("env_steps") is not None and columns["env_steps"].size:
+                steps = f"{columns['env_steps'][-1]:,.0f}"
+                success = f"{columns['success_rate'][-1]:.2f}"
+        rows.append((f"{report.job.preset} seed {report.job.seed}", report.outcome, str(report.attempts),
+                     "-" if report.seconds is None else f"{report.seconds:.0f} s", report.where or "-",
+                     steps, success, report.error))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows)
+
+
 @dataclass
 class SweepResult:
     skipped: list[Job]
@@ -261,16 +315,8 @@ def run_sweep(jobs: Sequence[Job], runner: Runner, *, workers: int, resume_suppo
     ones are dropped, and the interrupt is raised again."""
     if workers < 1:
         raise SweepError(f"--jobs must be >= 1, got {workers}")
-    states = {job: run_state(job) for job in jobs}
-    result = SweepResult(skipped=[j for j in jobs if states[j] == "finished"], succeeded=[], failed=[])
-    todo = []
-    for job in jobs:
-        if states[job] == "finished":
-            continue
-        resume = states[job] == "unfinished" and can_resume(job, resume_supported)
-        if states[job] == "unfinished" and not resume:
-            shutil.rmtree(job.path)
-        todo.append((job, job.command(resume), "resume" if resume else states[job]))
+    finished, todo = pending_runs(jobs, resume_supported)
+    result = SweepResult(skipped=finished, succeeded=[], failed=[])
     executor = ThreadPoolExecutor(max_workers=workers)
     try:
         futures = {}
@@ -348,9 +394,51 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                              f"(default: the scale's, {', '.join(f'{n} {s.env_steps:,}' for n, s in SCALES.items())})")
     parser.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                         help="another override for every condition (repeatable), after the scale's")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="runs at a time (default: cores)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="runs at a time, local backend (default: cores)")
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="local: child processes on this machine, --jobs at a time; ray: one Ray "
+                             "task per run, as many at once as the cluster's resources allow")
+    ray_options = parser.add_argument_group("ray backend")
+    ray_options.add_argument("--address", default=None,
+                             help="Ray cluster to join (e.g. auto, or HEAD:6379); default: RAY_ADDRESS if "
+                                  "set, else a new local Ray instance sized to this machine")
+    ray_options.add_argument("--cpus-per-run", type=float, default=None,
+                             help="CPUs each run asks for (default: its collector.processes)")
+    ray_options.add_argument("--gpus-per-run", type=float, default=0.0,
+                             help="GPUs each run asks for, may be a fraction (default: 0; with a GPU, "
+                                  "device=auto trains on it)")
+    ray_options.add_argument("--retries", type=int, default=2,
+                             help="times a failed run is tried again, from its newest checkpoint (default: 2)")
     parser.add_argument("--dry-run", action="store_true", help="list the runs and their state, run nothing")
     return parser.parse_args(argv)
+
+
+def _ray_options(args: argparse.Namespace):
+    """The Ray backend's options; its module is imported only here, so the core install (without
+    Ray) runs the local backend."""
+    try:
+        from benchmarks.ray_backend import RayOptions
+    except ImportError as error:
+        raise SweepError(f"--backend ray needs Ray ({error}); install it with pip install -e \".[ray]\"") from None
+    options = RayOptions(address=args.address, cpus_per_run=args.cpus_per_run,
+                         gpus_per_run=args.gpus_per_run, retries=args.retries)
+    options.validate()
+    return options
+
+
+def _run_locally(jobs: Sequence[Job], args: argparse.Namespace, resume_supported: bool) -> list[RunReport]:
+    result = run_sweep(
+        jobs, SubprocessRunner(), workers=args.jobs, resume_supported=resume_supported,
+        on_start=lambda job, how: print(f"queued  {job.preset} seed {job.seed} ({how}), log {job.log}"),
+        on_done=lambda job, code: print(f"{'done' if code == 0 else f'FAILED ({code})'}  "
+                                        f"{job.preset} seed {job.seed}"),
+    )
+    outcomes = {job: RunReport(job, "finished before", 0, None, "", "") for job in result.skipped}
+    outcomes.update((job, RunReport(job, "ran", 1, None, platform.node(), "")) for job in result.succeeded)
+    outcomes.update((job, RunReport(job, "FAILED", 1, None, platform.node(), f"exit {code}"))
+                    for job, code in result.failed)
+    return [outcomes[job] for job in jobs]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -359,8 +447,14 @@ def main(argv: list[str] | None = None) -> int:
     scale = SCALES[args.scale]
     env_steps = args.env_steps if args.env_steps is not None else scale.env_steps
     common = [*scale.overrides, *args.override]
+    on_ray = args.backend == "ray"
     try:
-        jobs = plan(args.out, args.presets, parse_seeds(args.seeds), common, env_steps)
+        if not on_ray and args.address is not None:
+            raise SweepError("--address is for --backend ray")
+        ray_options = _ray_options(args) if on_ray else None
+        # Ray workers on other nodes read the run folders by path: never relative to this shell.
+        out = Path(args.out).resolve() if on_ray else Path(args.out)
+        jobs = plan(out, args.presets, parse_seeds(args.seeds), common, env_steps)
         states = {job: run_state(job) for job in jobs}
     except (SweepError, ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
@@ -373,35 +467,43 @@ def main(argv: list[str] | None = None) -> int:
         "commands": [shlex.join(["python", "-m", "benchmarks.sweep", *argv])],
         "scale": args.scale, "scale_overrides": list(scale.overrides), "extra_overrides": list(args.override),
         "overrides": common, "env_steps": env_steps, "presets": list(args.presets),
-        "seeds": sorted({job.seed for job in jobs}), "jobs": args.jobs,
+        "seeds": sorted({job.seed for job in jobs}), "jobs": args.jobs, "backend": args.backend,
         "started": datetime.datetime.now().isoformat(timespec="seconds"),
         "git_commit": _git_commit(), "machine": machine(),
     }
+    if on_ray:
+        record["ray"] = {"address": args.address or os.environ.get("RAY_ADDRESS") or "local",
+                         "cpus_per_run": args.cpus_per_run, "gpus_per_run": args.gpus_per_run,
+                         "retries": args.retries}
     try:
-        record_invocation(args.out, record)
+        record_invocation(out, record)
     except SweepError as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    resume_supported = "unfinished" in states.values() and train_supports_resume()
+    # A Ray retry resumes, so the Ray backend always asks whether the trainer can.
+    resume_supported = (on_ray or "unfinished" in states.values()) and train_supports_resume()
+    at_once = "as many at a time as Ray's resources allow" if on_ray else f"{args.jobs} at a time"
     print(f"sweep: {len(jobs)} runs ({sum(s == 'finished' for s in states.values())} finished), "
-          f"budget {env_steps:,} env steps, {args.jobs} at a time, overrides: {' '.join(common) or 'none'}")
-    runner = SubprocessRunner()
+          f"budget {env_steps:,} env steps, {at_once}, overrides: {' '.join(common) or 'none'}")
     signal.signal(signal.SIGTERM, _interrupt)
     try:
-        result = run_sweep(
-            jobs, runner, workers=args.jobs, resume_supported=resume_supported,
-            on_start=lambda job, how: print(f"queued  {job.preset} seed {job.seed} ({how}), log {job.log}"),
-            on_done=lambda job, code: print(f"{'done' if code == 0 else f'FAILED ({code})'}  "
-                                            f"{job.preset} seed {job.seed}"),
-        )
+        if on_ray:
+            from benchmarks.ray_backend import run_sweep_ray
+
+            reports = run_sweep_ray(jobs, ray_options, resume_supported=resume_supported)
+        else:
+            reports = _run_locally(jobs, args, resume_supported)
     except KeyboardInterrupt:
         print("interrupted: running jobs stopped; run the same command again to resume", file=sys.stderr)
         return 130
-    print(f"sweep: {len(result.succeeded)} ran, {len(result.skipped)} already finished, "
-          f"{len(result.failed)} failed")
-    for job, code in result.failed:
-        print(f"  failed: {job.preset} seed {job.seed} (exit {code}), see {job.log}", file=sys.stderr)
-    return 1 if result.failed else 0
+    failed = [report for report in reports if report.outcome == "FAILED"]
+    print(f"sweep: {sum(r.outcome == 'ran' for r in reports)} ran, "
+          f"{sum(r.outcome == 'finished before' for r in reports)} already finished, {len(failed)} failed")
+    print(final_table(reports))
+    for report in failed:
+        print(f"  failed: {report.job.preset} seed {report.job.seed} ({report.error}), see {report.job.log}",
+              file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import statistics
 import time
 
@@ -22,7 +23,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from amtc.learning.networks import MAP_SIZE, PRESETS, ConvActor, ConvCritic, NetworkSpec, make_action_spec
+from amtc.learning.networks import MAP_SIZE, MAP_VIEWS, PRESETS, ConvActor, ConvCritic, NetworkSpec, make_action_spec
 from amtc.learning.td3 import TD3Hyperparameters, make_agent
 
 
@@ -122,6 +123,7 @@ def measure(
     updates: int = 4,
     seed: int = 0,
     vmap_critics: bool = False,
+    map_view: str = "full",
 ) -> dict:
     """Seconds per TD3 update, TorchRL agent vs plain PyTorch, on one batch of random rows.
 
@@ -134,16 +136,17 @@ def measure(
     if network not in PRESETS:
         raise ValueError(f"network must be one of {sorted(PRESETS)}, got {network!r}")
     state_dim, map_channels = (9, 3) if student else (7, 2)
+    spec = dataclasses.replace(PRESETS[network], map_view=map_view)
     torch.manual_seed(seed)
     hyper = TD3Hyperparameters()
     agent = make_agent(
         state_dim=state_dim,
         map_channels=map_channels,
-        network=PRESETS[network],
+        network=spec,
         hyperparameters=hyper,
         vmap_critics=vmap_critics,
     )
-    plain = PlainTD3(state_dim=state_dim, map_channels=map_channels, network=PRESETS[network], hyper=hyper)
+    plain = PlainTD3(state_dim=state_dim, map_channels=map_channels, network=spec, hyper=hyper)
     generator = torch.Generator().manual_seed(seed)
     batch = random_batch(batch_size=batch_size, state_dim=state_dim, map_channels=map_channels, generator=generator)
     for _ in range(warmup):
@@ -156,6 +159,7 @@ def measure(
     torchrl_s, plain_s = statistics.median(torchrl_times), statistics.median(plain_times)
     return {
         "network": network,
+        "map_view": map_view,
         "batch_size": batch_size,
         "group": "student" if student else "teacher",
         "threads": torch.get_num_threads(),
@@ -179,6 +183,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--updates", type=int, default=4, help="updates per repeat (even)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--vmap-critics", action="store_true", help="TorchRL's vmapped twin critics")
+    parser.add_argument("--map-view", choices=MAP_VIEWS, default="full", help="what of the map the networks see")
     args = parser.parse_args(argv)
     torch.set_num_threads(args.threads)
     result = measure(
@@ -190,9 +195,10 @@ def main(argv: list[str] | None = None) -> None:
         updates=args.updates,
         seed=args.seed,
         vmap_critics=args.vmap_critics,
+        map_view=args.map_view,
     )
     print(
-        f"{result['group']} {result['network']} batch {result['batch_size']}, {result['threads']} threads, "
+        f"{result['group']} {result['network']} (map view {result['map_view']}) batch {result['batch_size']}, {result['threads']} threads, "
         f"median of {result['repeats']} x {result['updates_per_repeat']} updates"
         + (", vmapped critics" if result["vmap_critics"] else "")
     )

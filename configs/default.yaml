@@ -1,4 +1,4 @@
-# Default run of `python -m amtc.train`: the whole method (1 teacher x 4 goals, TD3 for both, trace BC) at a small scale, about 10 minutes on 2 CPU cores. Short 60/90-step trials in the empty arena, held-out goals 2-5 m away (within reach of 90 steps). Three choices make learning visible at this length (docs/training.md, "The default run, and why"): car-frame features in the light network, correlated (Ornstein-Uhlenbeck) exploration so teachers set goals in more directions than straight ahead, and BC on the teachers' goal-relabelled traces.
+# Default run of `python -m amtc.train`: the whole method (1 teacher x 4 goals, TD3 for both, trace BC, sparse adversarial rewards) at a small scale for 2 CPU cores. Short 60/90-step trials in the empty arena, held-out goals 2-5 m away (within reach of 90 steps). What makes it learn at this length (docs/training.md, "The default run, and why"): hindsight relabelling of the student's attempts (4 goals each), networks that read the state alone (the empty arena's map holds nothing the state does not) so updates are cheap enough for 8 gradient steps per trial at batch 256, car-frame features, correlated (Ornstein-Uhlenbeck) exploration so teachers set goals in more directions than straight ahead, and BC on the teachers' goal-relabelled traces.
 episodes: 400
 game:
   layout: empty
@@ -7,15 +7,18 @@ game:
 network:
   preset: light
   car_frame: true
+  map_view: none
 td3:
-  batch_size: 128
-  buffer_size: 20000
-  gradient_steps: 2
+  batch_size: 256
+  buffer_size: 200000
+  gradient_steps: 8
   exploration_sigma: 0.5
   exploration_correlation: 0.9
 bc:
   weight: 2.0
   target: trace
+her:
+  goals: 4
 eval:
   every_episodes: 40
   train_goals: 50

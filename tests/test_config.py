@@ -59,6 +59,15 @@ def test_paper_presets_define_the_paper_runs():
     assert shapes["no-bc"].bc.weight == 0
     assert shapes["trace-bc"].bc.target == "trace"
     assert shapes["1-teacher"].bc.target == "policy"
+    for config in shapes.values():
+        assert config.her.goals == 0 and config.network.map_view is None, "new options stay off in the paper runs"
+
+
+def test_the_her_presets_are_their_paper_runs_plus_relabelling():
+    for name, base in (("her", "no-curriculum"), ("teachers-her", "trace-bc")):
+        config = load_config(name)
+        assert config.her.goals == 4
+        assert dataclasses.replace(config, her=load_config(base).her) == load_config(base)
 
 
 def test_none_loads_the_default_preset():

@@ -6,7 +6,7 @@ def test_correlated_exploration_spreads_the_teachers_goals_wider_than_iid_noise(
     default = SETTINGS["Ornstein-Uhlenbeck, rho 0.9, std 0.5 (default)"]
     iid = spread(paper, trials=25, steps=60, num_envs=25)
     ou = spread(default, trials=25, steps=60, num_envs=25)
-    assert iid["bearing_p90"] < 25 < ou["bearing_p90"]
+    assert ou["bearing_p90"] > 1.5 * iid["bearing_p90"] and ou["beyond_45"] > iid["beyond_45"]
     assert 1.0 < iid["distance"] < 4.0 and 1.0 < ou["distance"] < 4.0
 
 

@@ -2,6 +2,7 @@
 (no training runs here)."""
 
 import csv
+import importlib.util
 import json
 import threading
 
@@ -11,8 +12,10 @@ from amtc.experiment.config import load_config, save_config
 from amtc.experiment.run_dir import metric_columns
 from benchmarks.sweep import (
     Job,
+    RunReport,
     SweepError,
     can_resume,
+    final_table,
     main,
     parse_seeds,
     plan,
@@ -186,3 +189,31 @@ def test_dry_run_lists_the_runs_and_their_state(tmp_path, capsys):
     assert lines[0].split()[0] == "new" and "seed=0" in lines[0]
     assert lines[1].split()[0] == "finished" and "seed=1" in lines[1]
     assert not (out / "sweep.json").exists()
+
+
+def test_final_table_says_what_became_of_each_run_and_how_far_it_got(jobs):
+    done, failed, skipped, _ = jobs
+    write_run(done, [400, BUDGET + 7])
+    table = final_table([RunReport(done, "ran", 2, 61.4, "node-a", ""),
+                         RunReport(failed, "FAILED", 3, 5.0, "node-b", "exit 2: error: no space"),
+                         RunReport(skipped, "finished before", 0, None, "", "")]).splitlines()
+    assert table[0].split() == ["run", "outcome", "attempts", "time", "where", "env", "steps", "success", "error"]
+    assert table[1].split() == ["1-teacher", "seed", "0", "ran", "2", "61", "s", "node-a", f"{BUDGET + 7:,}", "0.50"]
+    assert table[2].split()[:8] == ["no-curriculum", "seed", "0", "FAILED", "3", "5", "s", "node-b"]
+    assert table[2].endswith("exit 2: error: no space") and table[2].split()[8:10] == ["-", "-"]
+    assert table[3].split()[3:7] == ["finished", "before", "0", "-"]
+
+
+NEEDS_RAY = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="needs the [ray] extra")
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--address", "auto"], "--address is for --backend ray"),
+    pytest.param(["--backend", "ray", "--retries", "-1"], "--retries must be >= 0", marks=NEEDS_RAY),
+    pytest.param(["--backend", "ray", "--cpus-per-run", "0"], "--cpus-per-run must be positive", marks=NEEDS_RAY),
+])
+def test_bad_backend_options_are_refused_before_anything_is_written(tmp_path, capsys, extra, message):
+    out = tmp_path / "sweep"
+    assert main(["--out", str(out), "--presets", "smoke", "--seeds", "0", *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()

@@ -9,9 +9,31 @@ the free space instead of set by a teacher.
 clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
 
 ## Observation Space
-``Dict(state: Box(9,) float32, occupancy: Box(0, 1, (3, 75, 75), uint8))``:
-``state`` = [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy, gx, gy] and ``occupancy`` = the top-down
-maps [car, obstacles, goal disc] (see :mod:`amtc.envs.raster`).
+``observation_format`` picks one of two forms:
+
+- ``"student"`` (default): ``Dict(state: Box(9,) float32, occupancy: Box(0, 1, (3, 75, 75),
+  uint8))``: ``state`` = [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy, gx, gy] and ``occupancy`` =
+  the top-down maps [car, obstacles, goal disc] (see :mod:`amtc.envs.raster`), as the game's
+  student sees them.
+- ``"goal_dict"``: the Gymnasium-Robotics goal-env convention, for any hindsight (HER)
+  implementation: ``Dict(observation: Box(7,) float32, achieved_goal: Box(2,) float64,
+  desired_goal: Box(2,) float64)``. ``observation`` = the first seven values of ``state`` (the car
+  without the goal), ``achieved_goal`` = the car's (x, y) and ``desired_goal`` = the goal (x, y),
+  both exactly as success is decided on (float64, unbounded). No maps: in the empty arena they
+  add nothing the state does not hold.
+
+## Goal-dict methods
+With ``observation_format="goal_dict"`` the env offers the methods a HER buffer calls (e.g.
+Stable-Baselines3's ``HerReplayBuffer``), vectorised over leading batch dimensions:
+
+- ``compute_reward(achieved_goal, desired_goal, info)``: ``success_reward`` where
+  :func:`amtc.envs.rules.reached` holds (distance <= ``success_radius``), else
+  ``failure_reward``; for a real step it equals the step's reward.
+- ``compute_terminated(achieved_goal, desired_goal, info)``: whether the goal is reached, the
+  step's ``terminated``.
+
+``info`` is ignored (the reward depends on the two goals alone) and may be None or a list of
+dicts.
 
 ## Rewards
 ``success_reward`` (+5) on the step that brings the car within ``success_radius`` of the goal
@@ -35,10 +57,12 @@ episode raises ``RuntimeError``: call ``reset()`` first.
 ``layout`` ("random"), ``max_steps`` (375), ``success_radius`` (1.0), ``success_reward`` (5.0),
 ``failure_reward`` (0.0), ``goal_margin`` (1.0), ``spawn_margin`` (1.0: the clearance a start,
 drawn or given as ``pose``, keeps from walls and boxes; at least 0.5), ``render_mode`` (None or
-"rgb_array").
+"rgb_array"), ``observation_format`` ("student" or "goal_dict").
 
 ## Version History
 - v0: first release.
+- v0, goal-dict form: ``observation_format="goal_dict"`` with ``compute_reward`` and
+  ``compute_terminated``; the default form is unchanged.
 """
 
 from __future__ import annotations
@@ -48,11 +72,32 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from amtc.envs.layouts import ARENA_HALF
 from amtc.envs.observations import action_space, student_observation, student_space
 from amtc.envs.rules import distance_to_goal, reached
 from amtc.envs.world import CarWorld
+
+STUDENT = "student"
+GOAL_DICT = "goal_dict"
+OBSERVATION_FORMATS = (STUDENT, GOAL_DICT)
+
+_CAR_VALUES = 7
+"""The car's part of the student's state: [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy]."""
+
+
+def goal_dict_space() -> spaces.Dict:
+    """The ``"goal_dict"`` form's space (see the module docstring)."""
+    car = student_space()["state"]
+    unbounded = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float64)
+    return spaces.Dict(
+        {
+            "observation": spaces.Box(car.low[:_CAR_VALUES], car.high[:_CAR_VALUES], dtype=np.float32),
+            "achieved_goal": unbounded,
+            "desired_goal": unbounded,
+        }
+    )
 
 
 class GoalReachingEnv(gym.Env):
@@ -68,6 +113,7 @@ class GoalReachingEnv(gym.Env):
         goal_margin: float = 1.0,
         spawn_margin: float = 1.0,
         render_mode: str | None = None,
+        observation_format: str = STUDENT,
     ):
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
@@ -83,6 +129,8 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"goal_margin must be in (0, {ARENA_HALF}), got {goal_margin!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
+            raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
         self.world = CarWorld(layout=layout, spawn_margin=spawn_margin)
         self.max_steps = max_steps
         self.success_radius = float(success_radius)
@@ -90,7 +138,8 @@ class GoalReachingEnv(gym.Env):
         self.failure_reward = float(failure_reward)
         self.goal_margin = float(goal_margin)
         self.render_mode = render_mode
-        self.observation_space = student_space()
+        self.observation_format = observation_format
+        self.observation_space = goal_dict_space() if observation_format == GOAL_DICT else student_space()
         self.action_space = action_space()
         self.goal: tuple[float, float] = (0.0, 0.0)
         self._ended = False
@@ -138,7 +187,25 @@ class GoalReachingEnv(gym.Env):
         return self._observation(), reward, success, truncated, self._info()
 
     def _observation(self) -> dict[str, np.ndarray]:
+        if self.observation_format == GOAL_DICT:
+            car = self.observation_space["observation"]
+            return {
+                "observation": np.clip(self.world.state(), car.low, car.high),
+                "achieved_goal": np.asarray(self.world.position, dtype=np.float64),
+                "desired_goal": np.asarray(self.goal, dtype=np.float64),
+            }
         return student_observation(self.world, self.goal, self.success_radius)
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """The step reward for each (achieved, desired) pair, vectorised over leading dimensions."""
+        success = self.compute_terminated(achieved_goal, desired_goal, info)
+        return np.where(success, self.success_reward, self.failure_reward)
+
+    def compute_terminated(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """Whether each achieved goal reaches its desired goal (:func:`reached`), as ``step`` decides."""
+        achieved, desired = _goal_pairs(achieved_goal, desired_goal)
+        success = [reached(a, d, self.success_radius)[0] for a, d in zip(achieved, desired)]
+        return np.array(success, dtype=bool).reshape(np.shape(achieved_goal)[:-1])
 
     def _info(self) -> dict[str, Any]:
         success, distance = reached(self.world.position, self.goal, self.success_radius)
@@ -164,3 +231,13 @@ class GoalReachingEnv(gym.Env):
 
     def close(self):
         self.world.close()
+
+
+def _goal_pairs(achieved_goal, desired_goal) -> tuple[np.ndarray, np.ndarray]:
+    """The two goal arrays as (N, 2) float64, after checking they are (..., 2) of one shape."""
+    achieved = np.asarray(achieved_goal, dtype=np.float64)
+    desired = np.asarray(desired_goal, dtype=np.float64)
+    if achieved.shape != desired.shape or achieved.ndim == 0 or achieved.shape[-1] != 2:
+        raise ValueError(f"achieved_goal and desired_goal must both have shape (..., 2), got "
+                         f"{achieved.shape} and {desired.shape}")
+    return achieved.reshape(-1, 2), desired.reshape(-1, 2)

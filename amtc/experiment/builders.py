@@ -15,6 +15,7 @@ from amtc.envs.layouts import RandomLayout
 from amtc.envs.rules import has_teachers, teachers_learn
 from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
+from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
@@ -101,6 +102,15 @@ def make_buffers(config: Config) -> dict:
     if has_teachers(config.game.curriculum):
         groups.append("trace")
     return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
+
+
+def make_relabeller(config: Config) -> HindsightRelabeller | None:
+    """The student's hindsight relabelling, or None when ``her.goals`` is 0."""
+    if config.her.goals == 0:
+        return None
+    game = config.game
+    return HindsightRelabeller(config.her.goals, game.success_radius, game.student_success_reward,
+                               game.student_failure_reward)
 
 
 EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack"}

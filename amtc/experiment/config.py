@@ -74,6 +74,7 @@ DEFAULT_PRESET = "default"
 LAYOUTS = ("random", "empty", "racetrack")
 DEVICES = ("auto", "cpu", "cuda")
 NETWORK_PRESETS = ("light", "paper")
+MAP_VIEWS = ("full", "crop", "none")
 BC_TARGETS = ("policy", "trace")
 
 
@@ -307,7 +308,8 @@ class NetworkSection(_Section):
 
     SECTION: ClassVar[str] = "network"
 
-    OVERRIDES: ClassVar[tuple[str, ...]] = ("conv_channels", "kernels", "strides", "head", "map_pool", "car_frame")
+    OVERRIDES: ClassVar[tuple[str, ...]] = ("conv_channels", "kernels", "strides", "head", "map_pool", "car_frame",
+                                            "map_view", "crop")
     """The keys that replace the part of :class:`amtc.learning.networks.NetworkSpec` of the same name."""
 
     preset: str = "light"
@@ -324,10 +326,16 @@ class NetworkSection(_Section):
     """null, or max-pool the map by this factor before the convolutions."""
     car_frame: bool | None = None
     """null, or also feed the velocity and the goal in the car's own frame."""
+    map_view: str | None = None
+    """null, or what the convolutions see: full (the map), crop (a window around the car) or none."""
+    crop: int | None = None
+    """null, or the side (odd, pixels) of the crop window around the car."""
 
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
         self._require("map_pool", self.map_pool is None or self.map_pool > 0, "null or a positive integer")
+        self._require("map_view", self.map_view is None or self.map_view in MAP_VIEWS, f"null or one of {', '.join(MAP_VIEWS)}")
+        self._require("crop", self.crop is None or (self.crop > 0 and self.crop % 2 == 1), "null or an odd positive integer")
         for name in ("conv_channels", "kernels", "strides", "head"):
             value = getattr(self, name)
             ok = value is None or (len(value) > 0 and all(v > 0 for v in value))
@@ -355,6 +363,21 @@ class BCConfig(_Section):
     def _validate(self) -> None:
         self._require("weight", 0 <= self.weight < math.inf, ">= 0 and finite")
         self._choice("target", BC_TARGETS)
+
+
+@dataclass(frozen=True)
+class HERConfig(_Section):
+    """Hindsight relabelling of the student's own attempts (:mod:`amtc.learning.hindsight`): every
+    student transition is also stored ``goals`` more times, each with a goal the car reached later
+    in the same attempt and the game's reward for it. Off (0) in the paper's presets."""
+
+    SECTION: ClassVar[str] = "her"
+
+    goals: int = 0
+    """Relabelled copies of each student transition (future strategy); 0: no relabelling."""
+
+    def _validate(self) -> None:
+        self._non_negative("goals")
 
 
 @dataclass(frozen=True)
@@ -428,6 +451,7 @@ class Config(_Section):
     td3: TD3Config = field(default_factory=TD3Config)
     network: NetworkSection = field(default_factory=NetworkSection)
     bc: BCConfig = field(default_factory=BCConfig)
+    her: HERConfig = field(default_factory=HERConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     log: LogConfig = field(default_factory=LogConfig)
 
@@ -454,7 +478,7 @@ class Config(_Section):
             )
 
 
-_SECTIONS = ("game", "collector", "td3", "network", "bc", "eval", "log")
+_SECTIONS = ("game", "collector", "td3", "network", "bc", "her", "eval", "log")
 
 
 def _attribute_docs(cls: type) -> dict[str, str]:

@@ -33,14 +33,18 @@ from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
 from amtc.envs.observations import student_space, teacher_space
-from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_policies
+from amtc.experiment.builders import (
+    EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_network, make_policies,
+    make_relabeller,
+)
 from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
                                         save_checkpoint, set_aside)
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
-from amtc.learning.replay import load_buffer_state_dict
+from amtc.learning.hindsight import HindsightRelabeller
+from amtc.learning.replay import load_buffer_state_dict, without_maps
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
@@ -56,13 +60,19 @@ EXTENSIBLE_KEYS = ("episodes",)
 """The one config key a resumed run may change: its length (``--resume DIR episodes=N``)."""
 
 
-def store(trial: Trial, buffers: dict) -> None:
+def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, maps: bool) -> None:
+    """A finished trial into the buffers: the teacher's transitions and trace, the student's
+    attempt and its hindsight copies; without their maps when the networks read none."""
+    keep = (lambda transitions: transitions) if maps else without_maps
     if trial.teacher is not None:
         group = teacher_group(trial.record.teacher_index)
         if group in buffers:
-            buffers[group].extend(trial.teacher)
-        buffers["trace"].extend(trial.trace)
-    buffers[STUDENT_GROUP].extend(trial.student)
+            buffers[group].extend(keep(trial.teacher))
+        buffers["trace"].extend(keep(trial.trace))
+    student = keep(trial.student)
+    buffers[STUDENT_GROUP].extend(student)
+    if relabeller is not None:
+        buffers[STUDENT_GROUP].extend(relabeller.relabel(student))
 
 
 def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, float]:
@@ -115,8 +125,12 @@ class _StopRequest:
 
 def _replay_bytes(config: Config, groups) -> int:
     """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``)."""
+    maps = make_network(config).map_view != "none"
+
     def size(space) -> int:
-        return sum(int(np.prod(part.shape)) * part.dtype.itemsize for part in space.spaces.values())
+        parts = [part.shape if maps or name != "occupancy" else part.shape[:1]
+                 for name, part in space.spaces.items()]
+        return sum(int(np.prod(shape)) * part.dtype.itemsize for shape, part in zip(parts, space.spaces.values()))
 
     action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
     per_group = {"trace": size(student_space()) + action}
@@ -226,6 +240,8 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             run = RunDir.create(out, config)
             cleanup.callback(run.close)
         assembler = TrialAssembler(config.collector.num_envs)
+        relabeller = make_relabeller(config)
+        maps = make_network(config).map_view != "none"
         state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
                            next_eval=config.eval.every_episodes,
                            next_checkpoint=config.log.checkpoint_every_episodes)
@@ -265,7 +281,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
             trials = assembler.add(batch)
             for trial in trials:
-                store(trial, buffers)
+                store(trial, buffers, relabeller, maps)
                 state.record(trial, config.game.curriculum)
             if not state.warming_up:
                 for trial in trials:

@@ -56,10 +56,12 @@ from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
 from amtc.envs.car import ACTION_HIGH, ACTION_LOW
-from amtc.envs.layouts import ARENA_HALF
+from amtc.envs.layouts import ARENA_HALF, MAP_HALF
+from amtc.envs.raster import PIXEL_SIZE
 
 MAP_SIZE = 75
 ACTION_DIM = 2
+MAP_VIEWS = ("full", "crop", "none")
 
 
 @dataclass(frozen=True)
@@ -76,6 +78,12 @@ class NetworkSpec:
     pixel, so obstacles, the car and the goal survive at the coarser resolution."""
     car_frame: bool = False
     """Also feed the state MLP the velocity and (for the student) the goal in the car's own frame."""
+    map_view: str = "full"
+    """What of the map the convolutions see: ``full`` (the whole map, pooled by ``map_pool``),
+    ``crop`` (a ``crop`` x ``crop`` window centred on the car's pixel, north-up) or ``none``
+    (no map: the state alone)."""
+    crop: int = 21
+    """Side of the ``crop`` window in pixels (odd; 21 pixels is 6.7 m)."""
 
     def __post_init__(self):
         for name in ("conv_channels", "kernels", "strides", "head"):
@@ -97,17 +105,27 @@ class NetworkSpec:
                 raise ValueError(f"NetworkSpec.{name} must be a positive int, got {value!r}")
         if not isinstance(self.car_frame, bool):
             raise ValueError(f"NetworkSpec.car_frame must be a bool, got {self.car_frame!r}")
+        if self.map_view not in MAP_VIEWS:
+            raise ValueError(f"NetworkSpec.map_view must be one of {', '.join(MAP_VIEWS)}, got {self.map_view!r}")
+        if isinstance(self.crop, bool) or not isinstance(self.crop, int) or self.crop < 1 or self.crop % 2 == 0:
+            raise ValueError(f"NetworkSpec.crop must be an odd positive int, got {self.crop!r}")
 
     def map_output_size(self, map_size: int = MAP_SIZE) -> int:
-        """Side of the last conv layer's output; ValueError if the stack does not fit the map."""
-        if map_size % self.map_pool:
+        """Side of the last conv layer's output (0 without a map); ValueError if the stack does
+        not fit what it sees."""
+        if self.map_view == "none":
+            return 0
+        if self.map_view == "crop":
+            size = self.crop
+        elif map_size % self.map_pool:
             raise ValueError(f"NetworkSpec.map_pool ({self.map_pool}) must divide the map size ({map_size})")
-        size = map_size // self.map_pool
+        else:
+            size = map_size // self.map_pool
         for kernel, stride in zip(self.kernels, self.strides):
             if size < kernel:
                 raise ValueError(
                     f"conv kernels {self.kernels} with strides {self.strides} do not fit a "
-                    f"{map_size} x {map_size} map"
+                    f"{size} x {size} map"
                 )
             size = (size - kernel) // stride + 1
         return size
@@ -185,6 +203,29 @@ def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
     return blocks.amax(dim=(3, 5))
 
 
+def car_window(maps: torch.Tensor, state: torch.Tensor, side: int) -> torch.Tensor:
+    """(B, C, H, W) maps -> (B, C, side, side): the window centred on each car's pixel, north-up.
+
+    The car's pixel comes from its (x, y) in ``state`` with the map's own geometry
+    (:func:`amtc.envs.raster.pixel_of`). Outside the map the obstacle channel (1) reads as
+    occupied, like the walls it continues, and every other channel as empty.
+    """
+    batch, channels, height, width = maps.shape
+    x, y = state[:, 0].double(), state[:, 1].double()
+    column = torch.floor((x + MAP_HALF) / PIXEL_SIZE).long().clamp(0, width - 1)
+    row = torch.floor((MAP_HALF - y) / PIXEL_SIZE).long().clamp(0, height - 1)
+    offsets = torch.arange(side, device=maps.device) - side // 2
+    rows, columns = row[:, None] + offsets, column[:, None] + offsets
+    inside = ((rows >= 0) & (rows < height))[:, :, None] & ((columns >= 0) & (columns < width))[:, None, :]
+    flat_index = rows.clamp(0, height - 1)[:, :, None] * width + columns.clamp(0, width - 1)[:, None, :]
+    window = torch.gather(maps.reshape(batch, channels, height * width), 2,
+                          flat_index.reshape(batch, 1, side * side).expand(batch, channels, side * side))
+    window = window.reshape(batch, channels, side, side) * inside[:, None].to(maps.dtype)
+    if channels > 1:
+        window[:, 1] |= (~inside).to(maps.dtype)
+    return window
+
+
 class MapStateEncoder(nn.Module):
     """Features of (state, map): conv stack over the map, one linear layer over the state (with
     the car-frame features when ``network.car_frame``) and any ``extra`` inputs after it.
@@ -205,7 +246,9 @@ class MapStateEncoder(nn.Module):
         for channels, kernel, stride in zip(network.conv_channels, network.kernels, network.strides):
             layers += [nn.Conv2d(in_channels, channels, kernel, stride), nn.ReLU()]
             in_channels = channels
-        self.conv = nn.Sequential(*layers, nn.Flatten())
+        self.map_view = network.map_view
+        self.crop = network.crop
+        self.conv = nn.Sequential(*layers, nn.Flatten()) if self.map_view != "none" else None
         self.car_frame = network.car_frame
         vector_dim = state_dim + (car_frame_size(state_dim) if self.car_frame else 0) + extra_dim
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
@@ -216,15 +259,19 @@ class MapStateEncoder(nn.Module):
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
                 extra: torch.Tensor | None = None) -> torch.Tensor:
-        batch_shape = occupancy.shape[:-3]
-        maps = occupancy.reshape(-1, *occupancy.shape[-3:])
-        if self.map_pool > 1:
-            maps = max_pool_map(maps, self.map_pool)
-        maps = maps.to(torch.float32)
-        map_features = self.conv(maps).reshape(*batch_shape, -1)
         vector = car_frame_features(state) if self.car_frame else state
         if extra is not None:
             vector = torch.cat([vector, extra], dim=-1)
+        if self.conv is None:
+            return self.vector(vector)
+        batch_shape = occupancy.shape[:-3]
+        maps = occupancy.reshape(-1, *occupancy.shape[-3:])
+        if self.map_view == "crop":
+            maps = car_window(maps, state.reshape(-1, state.shape[-1]), self.crop)
+        elif self.map_pool > 1:
+            maps = max_pool_map(maps, self.map_pool)
+        maps = maps.to(torch.float32)
+        map_features = self.conv(maps).reshape(*batch_shape, -1)
         return torch.cat([map_features, self.vector(vector)], dim=-1)
 
 

@@ -7,7 +7,20 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+
+def without_maps(transitions: TensorDict) -> TensorDict:
+    """``transitions`` with every map (``occupancy``, and ``next.occupancy`` where present)
+    replaced by zeros of shape (C, 1, 1): for networks that read no map (``map_view: none``), a
+    student transition then takes about 100 bytes in replay instead of 34 KB."""
+    stripped = transitions.clone(recurse=False)
+    for key in ("occupancy", ("next", "occupancy")):
+        if key in transitions.keys(include_nested=True):
+            maps = transitions.get(key)
+            stripped.set(key, torch.zeros(*maps.shape[:-2], 1, 1, dtype=maps.dtype))
+    return stripped
 
 
 def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
@@ -53,8 +66,8 @@ def _unpack_binary(value) -> torch.Tensor:
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
     """The buffer's ``state_dict`` with only its filled rows, its 0/1 maps packed 8 to a byte.
 
-    A default-run checkpoint with full buffers is about 0.22 GB instead of 1.5 GB; the storage
-    in memory is unchanged (allocated at its full size, maps one byte a pixel).
+    A checkpoint of the previous default run (buffers with maps) was about 0.22 GB instead of
+    1.5 GB; the storage in memory is unchanged (allocated at its full size, maps one byte a pixel).
     """
     state = buffer.state_dict()
     storage = state["_storage"]

@@ -1,0 +1,21 @@
+# The student alone with hindsight relabelling: the no-curriculum baseline plus 4 relabelled goals per student transition (future strategy), paper settings otherwise; a condition of the sweep. ~10k episodes; meant for a GPU.
+episodes: 10000
+game:
+  n_teachers: 1
+  goals_per_teacher: 4
+  teacher_steps: 250
+  student_steps: 375
+  layout: random
+  curriculum: none
+network:
+  preset: paper
+td3:
+  batch_size: 512
+  buffer_size: 5000
+bc:
+  weight: 0.0
+  target: policy
+eval:
+  max_steps: 375
+her:
+  goals: 4

@@ -1,0 +1,20 @@
+# Teachers with hindsight relabelling: the trace-bc run (1 teacher x 4 goals, BC on the teacher's goal-relabelled trace) plus 4 relabelled goals per student transition (future strategy), paper settings otherwise; a condition of the sweep. ~10k episodes; meant for a GPU.
+episodes: 10000
+game:
+  n_teachers: 1
+  goals_per_teacher: 4
+  teacher_steps: 250
+  student_steps: 375
+  layout: random
+network:
+  preset: paper
+td3:
+  batch_size: 512
+  buffer_size: 5000
+bc:
+  weight: 1.0
+  target: trace
+eval:
+  max_steps: 375
+her:
+  goals: 4
