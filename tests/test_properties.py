@@ -76,6 +76,18 @@ def step_as_documented(step, action, snapshot):
     return None
 
 
+def reset_as_documented(reset, seed, options) -> None:
+    """A valid seed without options must reset; anything else resets or raises ValueError, after
+    which a plain reset must work."""
+    if valid_seed(seed) and options is None:
+        reset(seed=seed)
+        return
+    try:
+        reset(seed=seed, options=options)
+    except ValueError:
+        reset(seed=0)
+
+
 def yaw_of(quaternion) -> float:
     x, y, z, w = quaternion
     return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
@@ -87,13 +99,7 @@ def test_world_survives_anything(seed, opts, steps):
     world = CarWorld(seed=0)
     try:
         world_options = None if opts is None else {k: v for k, v in opts.items() if k != "goal"}
-        if valid_seed(seed) and world_options is None:
-            world.reset(seed=seed)
-        else:
-            try:
-                world.reset(seed=seed, options=world_options)
-            except ValueError:
-                world.reset(seed=0)
+        reset_as_documented(world.reset, seed, world_options)
         for action in steps:
             step_as_documented(world.step, action, lambda: (world.state(), world.occupancy()))
         assert_alive(world)
@@ -112,13 +118,7 @@ def test_world_survives_anything(seed, opts, steps):
 def test_goal_env_survives_anything(seed, opts, steps):
     env = GoalReachingEnv(max_steps=5)
     try:
-        if valid_seed(seed) and opts is None:
-            env.reset(seed=seed)
-        else:
-            try:
-                env.reset(seed=seed, options=opts)
-            except ValueError:
-                env.reset(seed=0)
+        reset_as_documented(env.reset, seed, opts)
         for action in steps:
             result = step_as_documented(env.step, action, lambda: (env.world.state(),))
             if result is not None:

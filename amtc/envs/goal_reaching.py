@@ -77,7 +77,7 @@ from gymnasium import spaces
 from amtc.envs.layouts import ARENA_HALF
 from amtc.envs.observations import action_space, student_observation, student_space
 from amtc.envs.rules import distance_to_goal, reached
-from amtc.envs.world import CarWorld
+from amtc.envs.world import CarWorld, check_seed
 
 STUDENT = "student"
 GOAL_DICT = "goal_dict"
@@ -145,9 +145,7 @@ class GoalReachingEnv(gym.Env):
         self._ended = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-            raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         options = dict(options or {})
         goal = options.pop("goal", None)
         self.world.reset(seed=seed, options=options)

@@ -83,7 +83,8 @@ class Snapshot:
     generation: int
 
 
-def _check_seed(seed: Any) -> int | None:
+def check_seed(seed: Any) -> int | None:
+    """``seed`` if it is None or a non-negative integer; else a ``ValueError`` naming it."""
     if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
         raise ValueError(f"seed must be None or a non-negative integer, got {seed!r}")
     return seed
@@ -111,7 +112,7 @@ class CarWorld:
             raise ValueError(f"spawn_margin must be in [0.5, {ARENA_HALF}), got {spawn_margin}")
         self.layout_source = resolve_layout(layout)
         self.spawn_margin = float(spawn_margin)
-        self.rng = np.random.default_rng(_check_seed(seed))
+        self.rng = np.random.default_rng(check_seed(seed))
         self.client = p.connect(p.DIRECT)
         self._alive = [True]
         load_data_path(self.client)
@@ -248,7 +249,7 @@ class CarWorld:
         ``(x, y, yaw)`` (checked to be in free space with ``spawn_margin``).
         """
         if seed is not None:
-            self.rng = np.random.default_rng(_check_seed(seed))
+            self.rng = np.random.default_rng(check_seed(seed))
         options = dict(options or {})
         unknown = set(options) - {"layout", "pose"}
         if unknown:

@@ -7,11 +7,14 @@ way wherever it is used.
 from __future__ import annotations
 
 import dataclasses
+import os
 
+import numpy as np
 import torch
 
 from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.envs.layouts import RandomLayout
+from amtc.envs.observations import student_space, teacher_space
 from amtc.envs.rules import has_teachers, teachers_learn
 from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
@@ -104,6 +107,47 @@ def make_buffers(config: Config) -> dict:
     return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
 
 
+def reads_maps(config: Config) -> bool:
+    """Whether the run's networks read the map; the replay buffers keep maps only if they do."""
+    return make_network(config).map_view != "none"
+
+
+def replay_bytes(config: Config, groups) -> int:
+    """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``)."""
+    maps = reads_maps(config)
+
+    def size(space) -> int:
+        parts = [part.shape if maps or name != "occupancy" else part.shape[:1]
+                 for name, part in space.spaces.items()]
+        return sum(int(np.prod(shape)) * part.dtype.itemsize for shape, part in zip(parts, space.spaces.values()))
+
+    action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
+    per_group = {"trace": size(student_space()) + action}
+    total = 0
+    for group in groups:
+        if group in per_group:
+            total += per_group[group]
+        elif group == STUDENT_GROUP:
+            total += 2 * size(student_space()) + action + step + 8  # + int64 teacher index
+        else:
+            total += 2 * size(teacher_space()) + action + step
+    return total * config.td3.buffer_size
+
+
+def check_replay_memory(config: Config, groups) -> None:
+    """Refuse replay buffers that cannot fit in this machine's memory, before anything is written."""
+    needed = replay_bytes(config, groups)
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return
+    if needed > physical:
+        raise ConfigError(
+            f"td3.buffer_size={config.td3.buffer_size} needs about {needed / 1e9:.1f} GB for "
+            f"{len(groups)} replay buffers, more than this machine's {physical / 1e9:.1f} GB of memory"
+        )
+
+
 def make_relabeller(config: Config) -> HindsightRelabeller | None:
     """The student's hindsight relabelling, or None when ``her.goals`` is 0."""
     if config.her.goals == 0:
@@ -129,10 +173,11 @@ def make_eval_sets(config: Config) -> dict:
     return sets
 
 
-def evaluate(actor, eval_sets: dict, config: Config, device) -> dict[str, EvalResult]:
-    """The student ``actor`` (no exploration noise) on each held-out set, as the run configures."""
+def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None) -> dict[str, EvalResult]:
+    """The student ``actor`` (no exploration noise) on each set, as the run configures;
+    ``max_steps`` replaces ``eval.max_steps``."""
     return {
-        name: evaluate_student(actor, cases, max_steps=config.eval.max_steps,
+        name: evaluate_student(actor, cases, max_steps=config.eval.max_steps if max_steps is None else max_steps,
                                success_radius=config.game.success_radius,
                                num_envs=config.collector.num_envs, device=device)
         for name, cases in eval_sets.items()

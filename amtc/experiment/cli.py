@@ -137,8 +137,6 @@ def _load_config(args: argparse.Namespace):
         return load_config(args.config, overrides=args.overrides)
     except FileNotFoundError as error:
         raise UserError(str(error)) from error
-    except UnicodeDecodeError as error:
-        raise UserError(f"{args.config} is not a text (UTF-8) YAML file: {error}") from error
 
 
 def train_main(argv: list[str] | None = None) -> int:
@@ -166,10 +164,6 @@ def train_main(argv: list[str] | None = None) -> int:
         return 130
     logger.info("%s", _run_summary(Path(path)))
     return 0
-
-
-
-
 
 
 def load_student(run: RunDir, device):
@@ -286,7 +280,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     import torch
 
     from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_eval_sets
-    from amtc.experiment.evaluation import check_gif_path, evaluate_student, save_attempts_gif
+    from amtc.experiment.evaluation import check_gif_path, save_attempts_gif
 
     setup_logging(logging.WARNING)
     try:
@@ -305,13 +299,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(config.threads)
         device = resolve_device(config)
         student, episode = load_student(run, device)
-        if args.layout is None:
-            results = evaluate(student.actor, sets, config, device)
-        else:
-            results = {name: evaluate_student(student.actor, cases, max_steps=max_steps,
-                                              success_radius=config.game.success_radius,
-                                              num_envs=config.collector.num_envs, device=device)
-                       for name, cases in sets.items()}
+        results = evaluate(student.actor, sets, config, device, max_steps=max_steps)
         _print_table(run, episode, results, EVAL_SET_TITLES)
         if gif is not None:
             shown = {EVAL_SET_TITLES.get(name, name): cases[: args.gif_attempts]

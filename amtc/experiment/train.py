@@ -21,25 +21,22 @@ import contextlib
 import dataclasses
 import logging
 import math
-import os
 import signal
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from tensorboard.compat.proto.event_pb2 import Event, SessionLog
 from torchrl.record.loggers import TensorboardLogger
 from tqdm import tqdm
 
-from amtc.envs.observations import student_space, teacher_space
+from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.builders import (
-    EVAL_SET_TITLES, evaluate, make_agents, make_buffers, make_env, make_eval_sets, make_network, make_policies,
-    make_relabeller,
+    EVAL_SET_TITLES, check_replay_memory, evaluate, make_agents, make_buffers, make_env, make_eval_sets,
+    make_policies, make_relabeller, reads_maps,
 )
 from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
                                         save_checkpoint, set_aside)
-from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
@@ -123,49 +120,13 @@ class _StopRequest:
         return False
 
 
-def _replay_bytes(config: Config, groups) -> int:
-    """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``)."""
-    maps = make_network(config).map_view != "none"
-
-    def size(space) -> int:
-        parts = [part.shape if maps or name != "occupancy" else part.shape[:1]
-                 for name, part in space.spaces.items()]
-        return sum(int(np.prod(shape)) * part.dtype.itemsize for shape, part in zip(parts, space.spaces.values()))
-
-    action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
-    per_group = {"trace": size(student_space()) + action}
-    total = 0
-    for group in groups:
-        if group in per_group:
-            total += per_group[group]
-        elif group == STUDENT_GROUP:
-            total += 2 * size(student_space()) + action + step + 8  # + int64 teacher index
-        else:
-            total += 2 * size(teacher_space()) + action + step
-    return total * config.td3.buffer_size
-
-
-def _check_memory(config: Config, groups) -> None:
-    """Refuse replay buffers that cannot fit in this machine's memory, before anything is written."""
-    needed = _replay_bytes(config, groups)
-    try:
-        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return
-    if needed > physical:
-        raise ConfigError(
-            f"td3.buffer_size={config.td3.buffer_size} needs about {needed / 1e9:.1f} GB for "
-            f"{len(groups)} replay buffers, more than this machine's {physical / 1e9:.1f} GB of memory"
-        )
-
-
 def _build(config: Config, device, cleanup: contextlib.ExitStack):
     """The env, agents, buffers and held-out goals of a run. A value the env or a network
     rejects (a layout that cannot be drawn, a kernel that does not fit the map) is a
     ``ConfigError``: a new run meets it before its folder exists."""
     try:
         buffers = make_buffers(config)
-        _check_memory(config, list(buffers))
+        check_replay_memory(config, list(buffers))
         env = make_env(config)
         cleanup.callback(env.close)
         agents = make_agents(config, device)
@@ -241,7 +202,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             cleanup.callback(run.close)
         assembler = TrialAssembler(config.collector.num_envs)
         relabeller = make_relabeller(config)
-        maps = make_network(config).map_view != "none"
+        maps = reads_maps(config)
         state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
                            next_eval=config.eval.every_episodes,
                            next_checkpoint=config.log.checkpoint_every_episodes)
