@@ -57,11 +57,16 @@ def measure(preset: str | None = None, overrides: list[str] = ()) -> dict[str, d
     return results
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def preset_arguments(description: str) -> argparse.Namespace:
+    """``--config PRESET`` and ``key=value`` overrides, as ``python -m amtc.train`` takes them."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--config", default=None, help="a preset name or YAML file (default: default)")
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main() -> None:
+    args = preset_arguments(__doc__.splitlines()[0])
     print("| policy / held-out set | success rate | final distance (m) |\n|---|---|---|")
     for name, r in measure(args.config, args.overrides).items():
         print(f"| {name} | {r['success_rate']:.2f} | {r['final_distance']:.2f} |")

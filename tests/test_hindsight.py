@@ -92,23 +92,59 @@ def test_future_goals_cover_every_later_step_and_follow_the_torch_seed():
 
 
 def test_bad_relabelling_count_is_refused():
-    with pytest.raises(ValueError, match="k must be a positive int"):
-        HindsightRelabeller(0, RADIUS, 5.0, 0.0)
+    with pytest.raises(ValueError, match="k must be an int >= 0"):
+        HindsightRelabeller(-1, RADIUS, 5.0, 0.0)
     assert make_relabeller(load_config("smoke")) is None
+    assert make_relabeller(load_config("smoke", ["her.traces=true"])).k == 0
+    with pytest.raises(ValueError, match="her.traces"):
+        load_config("no-curriculum", ["her.traces=true"])
 
 
-def test_stored_trials_get_their_hindsight_copies_and_lose_their_maps_when_no_network_reads_them():
-    config = load_config("smoke", ["her.goals=2", "network.map_view=none", "td3.buffer_size=1000"])
-    attempt = real_attempt(steps=12)
-    trial = Trial(None, attempt, None, TrialRecord(0, False, 0.0, 5.0, 3.0, 12, 0))
-    buffers = make_buffers(config)
-    torch.manual_seed(0)
-    store(trial, buffers, make_relabeller(config), maps=make_network(config).map_view != "none")
-    student = buffers["student"]
-    assert len(student) == 12 * 3
-    stored = student.storage.get(torch.arange(len(student)))
-    assert stored["occupancy"].shape[1:] == (3, 1, 1) and not stored["occupancy"].any()
-    assert torch.equal(stored["state"][:12], attempt["state"])
+def teacher_drive_and_attempt(steps=30):
+    """A teacher's drive (teacher transitions) and a student attempt whose goal is where it ended."""
+    drive = real_attempt(steps=steps, seed=5)
+    teacher = drive.select("state", "occupancy", "action", "next").clone()
+    for key in ("state", ("next", "state")):
+        teacher.set(key, drive.get(key)[:, :7].clone())
+    for key in ("occupancy", ("next", "occupancy")):
+        teacher.set(key, drive.get(key)[:, :2].clone())
+    goal = drive["next", "state"][-1, :2]
+    world = CarWorld(layout="racetrack")
+    world.reset(seed=5)
+    disc = torch.from_numpy(world.occupancy(goal=tuple(goal.tolist()), goal_radius=RADIUS)[2])
+    world.close()
+    attempt = real_attempt(steps=8, seed=6)
+    attempt["state"][:, 7:9] = goal
+    attempt["occupancy"][:, 2] = disc
+    attempt["teacher_index"][:] = 1
+    return teacher, attempt, goal, disc
+
+
+def test_a_teachers_drive_becomes_student_transitions_towards_its_goal_with_the_games_reward():
+    teacher, attempt, goal, disc = teacher_drive_and_attempt()
+    drive = HindsightRelabeller(0, RADIUS, 5.0, 0.0).drive(teacher, attempt)
+    assert drive.shape == teacher.shape and (drive["teacher_index"] == 1).all()
+    assert torch.equal(drive["state"][:, :7], teacher["state"]) and (drive["state"][:, 7:9] == goal).all()
+    assert torch.equal(drive["next", "state"][:, :7], teacher["next", "state"])
+    assert torch.equal(drive["action"], teacher["action"])
+    for key in ("occupancy", ("next", "occupancy")):
+        assert torch.equal(drive.get(key)[:, :2], teacher.get(key)) and (drive.get(key)[:, 2] == disc).all()
+    hits = [math.dist(p, goal.tolist()) <= RADIUS for p in teacher["next", "state"][:, :2].tolist()]
+    assert hits[-1] and not hits[0]
+    assert drive["next", "reward"].reshape(-1).tolist() == [5.0 if hit else 0.0 for hit in hits]
+    assert drive["next", "terminated"].reshape(-1).tolist() == hits == drive["next", "done"].reshape(-1).tolist()
+
+
+def test_stored_trials_add_the_teachers_drive_and_its_copies_only_with_her_traces():
+    teacher, attempt, _, _ = teacher_drive_and_attempt(steps=10)
+    trace = attempt.select("state", "occupancy", "action")
+    trial = Trial(teacher, attempt, trace, TrialRecord(0, False, 0.0, 5.0, 3.0, 8, 10))
+    for traces, expected in ((False, 8 * 3), (True, (8 + 10) * 3)):
+        config = load_config("smoke", ["her.goals=2", f"her.traces={str(traces).lower()}", "td3.buffer_size=1000"])
+        buffers = make_buffers(config)
+        store(trial, buffers, make_relabeller(config), maps=True, drives=config.her.traces)
+        assert len(buffers["student"]) == expected
+        assert len(buffers["teacher_0"]) == 10 and len(buffers["trace"]) == 8
 
 
 def test_without_maps_keeps_everything_else_and_a_map_free_network_gives_the_same_actions():
@@ -162,11 +198,11 @@ def test_map_view_and_crop_are_checked_and_a_crop_network_sees_only_the_window()
         assert not torch.equal(actor(near)["action"][0], base[0])
 
 
-def test_a_run_with_relabelling_and_no_maps_resumes_exactly(tmp_path):
+def test_a_run_with_relabelling_drives_and_no_maps_resumes_exactly(tmp_path):
     from amtc.experiment.run_dir import metric_columns
     from amtc.experiment.train import train
 
-    overrides = ["her.goals=2", "network.map_view=none", "log.progress_bar=false"]
+    overrides = ["her.goals=2", "her.traces=true", "network.map_view=none", "log.progress_bar=false"]
     columns = [c for c in metric_columns(1) if c != "wall_time"]
 
     def rows(folder):

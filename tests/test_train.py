@@ -106,6 +106,20 @@ def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_pat
     assert any(row["loss_bc"] != "" for row in metrics)
 
 
+def test_the_student_can_take_more_gradient_steps_than_the_teachers(tmp_path):
+    from amtc.experiment.checkpoint import load_checkpoint
+    from amtc.experiment.run_dir import RunDir
+
+    config = load_config("smoke", ["td3.gradient_steps=2", "td3.student_gradient_steps=6", "episodes=3"])
+    out, _ = train(config, tmp_path / "run")
+    run = RunDir.open(out, read_only=True)
+    updates = {group: state["num_updates"] for group, state in load_checkpoint(run).data["agents"].items()}
+    run.close()
+    assert updates["teacher_0"] > 0 and updates["student"] == 3 * updates["teacher_0"]
+    rows = read_rows(out)
+    assert int(rows[-1]["gradient_steps"]) == updates["student"] + updates["teacher_0"]
+
+
 def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
     from amtc.experiment.builders import make_agents, make_eval_sets
 

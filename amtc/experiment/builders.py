@@ -149,8 +149,9 @@ def check_replay_memory(config: Config, groups) -> None:
 
 
 def make_relabeller(config: Config) -> HindsightRelabeller | None:
-    """The student's hindsight relabelling, or None when ``her.goals`` is 0."""
-    if config.her.goals == 0:
+    """The student's hindsight relabelling, or None when nothing is relabelled (``her.goals`` 0,
+    ``her.traces`` false)."""
+    if config.her.goals == 0 and not config.her.traces:
         return None
     game = config.game
     return HindsightRelabeller(config.her.goals, game.success_radius, game.student_success_reward,

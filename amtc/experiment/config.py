@@ -284,6 +284,8 @@ class TD3Config(_Section):
     """Transitions each replay buffer holds."""
     gradient_steps: int = 1
     """Gradient steps of each update of Algorithm 1 (one teacher and one student update per trial)."""
+    student_gradient_steps: int | None = None
+    """null, or the student's gradient steps per update (the teachers keep gradient_steps)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
@@ -293,6 +295,8 @@ class TD3Config(_Section):
             self._require(name, 0 <= getattr(self, name) < math.inf, ">= 0 and finite")
         self._require("exploration_correlation", 0 <= self.exploration_correlation < 1, "in [0, 1)")
         self._positive("policy_delay", "batch_size", "buffer_size", "gradient_steps")
+        self._require("student_gradient_steps", self.student_gradient_steps is None or self.student_gradient_steps > 0,
+                      "null or a positive integer")
         if self.buffer_size < self.batch_size:
             raise ConfigError(
                 f"td3.buffer_size ({self.buffer_size}) must be >= td3.batch_size ({self.batch_size})"
@@ -369,12 +373,15 @@ class BCConfig(_Section):
 class HERConfig(_Section):
     """Hindsight relabelling of the student's own attempts (:mod:`amtc.learning.hindsight`): every
     student transition is also stored ``goals`` more times, each with a goal the car reached later
-    in the same attempt and the game's reward for it. Off (0) in the paper's presets."""
+    in the same attempt and the game's reward for it; with ``traces`` the teacher's drive of each
+    trial is stored as a student attempt too. Off in the paper's presets."""
 
     SECTION: ClassVar[str] = "her"
 
     goals: int = 0
     """Relabelled copies of each student transition (future strategy); 0: no relabelling."""
+    traces: bool = False
+    """Also store each teacher's drive as student transitions towards the goal it set (and their relabelled copies)."""
 
     def _validate(self) -> None:
         self._non_negative("goals")
@@ -471,6 +478,8 @@ class Config(_Section):
                 "bc.target must be trace when game.curriculum is random (random teachers have no "
                 "actor to query; their recorded traces are what the student clones)"
             )
+        if self.game.curriculum == NO_CURRICULUM and self.her.traces:
+            raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:
             raise ConfigError(
                 f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "

@@ -57,19 +57,24 @@ EXTENSIBLE_KEYS = ("episodes",)
 """The one config key a resumed run may change: its length (``--resume DIR episodes=N``)."""
 
 
-def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, maps: bool) -> None:
+def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, maps: bool,
+          drives: bool = False) -> None:
     """A finished trial into the buffers: the teacher's transitions and trace, the student's
-    attempt and its hindsight copies; without their maps when the networks read none."""
+    attempt and its hindsight copies, and with ``drives`` the teacher's drive as student
+    transitions and their copies; without their maps when the networks read none."""
     keep = (lambda transitions: transitions) if maps else without_maps
+    attempts = [keep(trial.student)]
     if trial.teacher is not None:
         group = teacher_group(trial.record.teacher_index)
         if group in buffers:
             buffers[group].extend(keep(trial.teacher))
         buffers["trace"].extend(keep(trial.trace))
-    student = keep(trial.student)
-    buffers[STUDENT_GROUP].extend(student)
-    if relabeller is not None:
-        buffers[STUDENT_GROUP].extend(relabeller.relabel(student))
+        if drives:
+            attempts.append(keep(relabeller.drive(trial.teacher, trial.student)))
+    for attempt in attempts:
+        buffers[STUDENT_GROUP].extend(attempt)
+        if relabeller is not None and relabeller.k:
+            buffers[STUDENT_GROUP].extend(relabeller.relabel(attempt))
 
 
 def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, float]:
@@ -233,6 +238,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
         cleanup.close()
         raise
     started = time.perf_counter() - state.wall_time
+    student_steps = config.td3.student_gradient_steps or config.td3.gradient_steps
     finished = False
 
     with cleanup, _StopRequest() as stop_request:
@@ -242,7 +248,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
             trials = assembler.add(batch)
             for trial in trials:
-                store(trial, buffers, relabeller, maps)
+                store(trial, buffers, relabeller, maps, drives=config.her.traces)
                 state.record(trial, config.game.curriculum)
             if not state.warming_up:
                 for trial in trials:
@@ -250,11 +256,12 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
                     learners = [(group, "teacher", None)] if group in agents else []
                     learners.append((STUDENT_GROUP, "student", buffers.get("trace")))
                     for name, prefix, trace in learners:
-                        step_losses = update(agents[name], buffers[name], config.td3.gradient_steps, trace)
+                        steps = student_steps if name == STUDENT_GROUP else config.td3.gradient_steps
+                        step_losses = update(agents[name], buffers[name], steps, trace)
                         for key, value in step_losses.items():
                             state.losses[f"{prefix}_{key}"].append(value)
                         if step_losses:
-                            state.gradient_steps += config.td3.gradient_steps
+                            state.gradient_steps += steps
             done = int(batch["next", "episode_done"].sum())
             state.episodes += done
             bar.update(done)

@@ -13,6 +13,12 @@ relabelled goal g':
   ``success_radius`` of g' (:func:`amtc.envs.rules.reached`), else ``failure_reward``; the
   transition is terminal exactly then.
 
+With ``her.traces`` the teacher's drive of each trial is stored as student transitions too
+(:meth:`HindsightRelabeller.drive`): it starts where the student starts and ends where the goal was
+set (``game.goal_offset`` moves the goal off it), so it is an attempt that reached its goal, with
+the teacher's actions; its hindsight copies follow. Trace BC clones the same actions; the drive
+lets the critic learn their value too.
+
 Relabelled goals are drawn from the global torch RNG, which the trainer seeds and checkpoints, so
 the same seed gives the same buffer.
 """
@@ -34,11 +40,12 @@ GOAL_CHANNEL = 2
 
 
 class HindsightRelabeller:
-    """``relabel(attempt)``: ``k`` relabelled copies of every transition of one attempt."""
+    """``relabel(attempt)``: ``k`` relabelled copies of every transition of one attempt;
+    ``drive(teacher, attempt)``: a teacher's drive as student transitions towards its goal."""
 
     def __init__(self, k: int, success_radius: float, success_reward: float, failure_reward: float):
-        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-            raise ValueError(f"k must be a positive int, got {k!r}")
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise ValueError(f"k must be an int >= 0, got {k!r}")
         self.k = k
         self.success_radius = float(success_radius)
         self.success_reward = float(success_reward)
@@ -61,21 +68,51 @@ class HindsightRelabeller:
         length = attempt.shape[0]
         chosen = self.goals(length).reshape(-1)
         steps = torch.arange(length).repeat_interleave(self.k)
-        achieved = attempt["next", "state"][:, :2]
-        new_goals = achieved[chosen]
-        copies = attempt[steps].clone()
-        copies["state"][:, GOAL] = new_goals
-        copies["next", "state"][:, GOAL] = new_goals
-        maps = copies.get("occupancy")
-        if maps.shape[-1] == raster.MAP_PIXELS:
-            discs = torch.from_numpy(np.stack([self._disc(goal) for goal in new_goals.numpy()]))
+        return self._toward(attempt[steps].clone(), attempt["next", "state"][:, :2][chosen])
+
+    def drive(self, teacher: TensorDict, attempt: TensorDict) -> TensorDict:
+        """The teacher's drive of a trial as student transitions towards the goal it set.
+
+        ``teacher`` [T]: the teacher's transitions (state 7, map 2 channels); ``attempt``: the
+        student's transitions of the same trial, whose first state and map give the goal. The
+        drive starts where the attempt starts, so it is an attempt the student could have made;
+        success, reward and terminal follow the goal as in :meth:`relabel`.
+        """
+        length = teacher.shape[0]
+        goal = attempt["state"][0, GOAL]
+        goal_column = goal.expand(length, 2)
+        drive = TensorDict(
+            {
+                "state": torch.cat([teacher["state"], goal_column], -1),
+                "action": teacher["action"],
+                "teacher_index": attempt["teacher_index"][:1].expand(length, *attempt["teacher_index"].shape[1:]),
+                "next": {"state": torch.cat([teacher["next", "state"], goal_column], -1)},
+            },
+            batch_size=[length],
+        )
+        for key in ("occupancy", ("next", "occupancy")):
+            maps = teacher.get(key)
+            goal_maps = attempt["occupancy"][:1, GOAL_CHANNEL:GOAL_CHANNEL + 1]
+            drive.set(key, torch.cat([maps, goal_maps.expand(length, -1, -1, -1)], 1))
+        return self._toward(drive, goal_column.clone(), draw=False)
+
+    def _toward(self, transitions: TensorDict, goals: torch.Tensor, draw: bool = True) -> TensorDict:
+        """``transitions`` [n] with goal ``goals`` [n, 2] in both states (and, with ``draw``,
+        both maps' goal channels) and the reward and terminal the game gives for it."""
+        transitions["state"][:, GOAL] = goals
+        transitions["next", "state"][:, GOAL] = goals
+        maps = transitions.get("occupancy")
+        if draw and maps.shape[-1] == raster.MAP_PIXELS:
+            discs = torch.from_numpy(np.stack([self._disc(goal) for goal in goals.numpy()]))
             maps[:, GOAL_CHANNEL] = discs
-            copies["next", "occupancy"][:, GOAL_CHANNEL] = discs
+            transitions["next", "occupancy"][:, GOAL_CHANNEL] = discs
+        positions = transitions["next", "state"][:, :2]
         success = torch.tensor([reached(position, goal, self.success_radius)[0]
-                                for position, goal in zip(achieved[steps].tolist(), new_goals.tolist())])
+                                for position, goal in zip(positions.tolist(), goals.tolist())])
         success = success.reshape(-1, 1)
-        copies["next", "reward"] = torch.where(success, self.success_reward, self.failure_reward).to(torch.float32)
-        copies["next", "terminated"] = success
-        copies["next", "truncated"] = torch.zeros_like(success)
-        copies["next", "done"] = success.clone()
-        return copies
+        transitions["next", "reward"] = torch.where(success, self.success_reward,
+                                                    self.failure_reward).to(torch.float32)
+        transitions["next", "terminated"] = success
+        transitions["next", "truncated"] = torch.zeros_like(success)
+        transitions["next", "done"] = success.clone()
+        return transitions

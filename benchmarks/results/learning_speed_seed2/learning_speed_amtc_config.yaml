@@ -1,8 +1,8 @@
 version: 1
-seed: 0
+seed: 2
 device: auto
 threads: 1
-episodes: 2000
+episodes: 720
 env_steps: null
 game:
   n_teachers: 1
@@ -35,6 +35,7 @@ td3:
   batch_size: 256
   buffer_size: 200000
   gradient_steps: 8
+  student_gradient_steps: 16
 network:
   preset: light
   conv_channels: null
@@ -50,6 +51,7 @@ bc:
   target: trace
 her:
   goals: 4
+  traces: false
 eval:
   every_episodes: 40
   train_goals: 50

@@ -1,0 +1,96 @@
+"""How many held-out goals a forward-only car can reach in time: the most any student can score.
+
+The car cannot reverse, so a goal behind it needs a turn first, and some goals 2-5 m behind lie
+out of reach in 90 steps (3 s). For every case of a preset's evaluation sets this tries a family
+of hand-made manoeuvres and calls the goal reachable if any of them reaches it:
+
+- full lock to one side (either) at throttle ``a`` for ``k`` steps, then
+- pursuit: steering 4 x the goal's bearing (clipped to the lock) at throttle ``f``.
+
+``k = 0`` is plain pursuit. A cleverer manoeuvre may reach more, so the share is a lower bound on
+the reachable share: a student that scores above it has found a better manoeuvre, one that
+scores far below it has room to learn. Each attempt runs in
+:class:`amtc.envs.goal_reaching.GoalReachingEnv` reset to the case, as evaluation runs it.
+
+    python -m benchmarks.reachable_goals [--config PRESET] [key=value ...]
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from amtc.envs.car import ACTION_HIGH
+from amtc.envs.goal_reaching import GoalReachingEnv
+from amtc.experiment.builders import make_eval_sets
+from amtc.experiment.config import load_config
+from amtc.experiment.evaluation import EvalCase
+from benchmarks.reference_policies import preset_arguments
+
+TURN_THROTTLES = (0.3, 0.5, 0.7, 1.0)
+TURN_STEPS = tuple(range(0, 61, 6))
+PURSUIT_THROTTLES = (0.8, 1.0)
+PURSUIT_GAIN = 4.0
+"""Steering angle (rad) per radian of bearing while pursuing."""
+
+
+def bearing(state: np.ndarray) -> float:
+    """The goal's bearing in the car's frame (rad, left positive) from a student state."""
+    x, y, yaw, goal_x, goal_y = state[0], state[1], state[4] * math.pi, state[7], state[8]
+    return math.remainder(math.atan2(goal_y - y, goal_x - x) - yaw, 2 * math.pi)
+
+
+def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_steps: int, side: int,
+            pursuit_throttle: float) -> bool:
+    """One manoeuvre on one case; whether it reached the goal."""
+    lock = float(ACTION_HIGH[1])
+    observation, _ = env.reset(options={"layout": case.layout, "pose": case.start, "goal": case.goal})
+    for step in range(env.max_steps):
+        if step < turn_steps:
+            action = (turn_throttle, side * lock)
+        else:
+            action = (pursuit_throttle, float(np.clip(PURSUIT_GAIN * bearing(observation["state"]), -lock, lock)))
+        observation, _, terminated, truncated, info = env.step(np.array(action, dtype=np.float32))
+        if terminated or truncated:
+            return bool(info["success"])
+    return False
+
+
+def reachable(cases: Sequence[EvalCase], max_steps: int, success_radius: float) -> np.ndarray:
+    """bool (len(cases),): whether some manoeuvre of the family reaches each case's goal."""
+    env = GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius, spawn_margin=0.5)
+    family = list(itertools.product(TURN_THROTTLES, TURN_STEPS, (1, -1), PURSUIT_THROTTLES))
+    family = sorted((m for m in family if m[1] > 0 or (m[0] == TURN_THROTTLES[0] and m[2] == 1)),
+                    key=lambda manoeuvre: manoeuvre[1])
+    try:
+        return np.array([any(attempt(env, case, *manoeuvre) for manoeuvre in family) for case in cases])
+    finally:
+        env.close()
+
+
+def measure(preset: str | None = None, overrides: Sequence[str] = ()) -> dict[str, dict[str, float]]:
+    """Per evaluation set: the reachable share, and the share of goals more than 120 degrees off
+    the start heading (behind the car) with their reachable share."""
+    config = load_config(preset, overrides)
+    results = {}
+    for name, cases in make_eval_sets(config).items():
+        hit = reachable(cases, config.eval.max_steps, config.game.success_radius)
+        behind = np.array([abs(math.remainder(math.atan2(c.goal[1] - c.start[1], c.goal[0] - c.start[0])
+                                              - c.start[2], 2 * math.pi)) > math.radians(120) for c in cases])
+        results[name] = {"reachable": float(hit.mean()), "behind": float(behind.mean()),
+                         "behind_reachable": float(hit[behind].mean()) if behind.any() else math.nan}
+    return results
+
+
+def main() -> None:
+    args = preset_arguments(__doc__.splitlines()[0])
+    print("| held-out set | reachable | goals behind the car (> 120 deg) | of those reachable |\n|---|---|---|---|")
+    for name, r in measure(args.config, args.overrides).items():
+        print(f"| {name} | {r['reachable']:.2f} | {r['behind']:.2f} | {r['behind_reachable']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
