@@ -37,10 +37,14 @@ PURSUIT_GAIN = 4.0
 """Steering angle (rad) per radian of bearing while pursuing."""
 
 
-def bearing(state: np.ndarray) -> float:
-    """The goal's bearing in the car's frame (rad, left positive) from a student state."""
-    x, y, yaw, goal_x, goal_y = state[0], state[1], state[4] * math.pi, state[7], state[8]
+def bearing(x: float, y: float, yaw: float, goal_x: float, goal_y: float) -> float:
+    """The goal's bearing seen from a car at (x, y) heading ``yaw`` (rad, left positive)."""
     return math.remainder(math.atan2(goal_y - y, goal_x - x) - yaw, 2 * math.pi)
+
+
+def state_bearing(state: np.ndarray) -> float:
+    """:func:`bearing` from a student state [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy, gx, gy]."""
+    return bearing(state[0], state[1], state[4] * math.pi, state[7], state[8])
 
 
 def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_steps: int, side: int,
@@ -52,7 +56,7 @@ def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_ste
         if step < turn_steps:
             action = (turn_throttle, side * lock)
         else:
-            action = (pursuit_throttle, float(np.clip(PURSUIT_GAIN * bearing(observation["state"]), -lock, lock)))
+            action = (pursuit_throttle, float(np.clip(PURSUIT_GAIN * state_bearing(observation["state"]), -lock, lock)))
         observation, _, terminated, truncated, info = env.step(np.array(action, dtype=np.float32))
         if terminated or truncated:
             return bool(info["success"])
@@ -78,8 +82,7 @@ def measure(preset: str | None = None, overrides: Sequence[str] = ()) -> dict[st
     results = {}
     for name, cases in make_eval_sets(config).items():
         hit = reachable(cases, config.eval.max_steps, config.game.success_radius)
-        behind = np.array([abs(math.remainder(math.atan2(c.goal[1] - c.start[1], c.goal[0] - c.start[0])
-                                              - c.start[2], 2 * math.pi)) > math.radians(120) for c in cases])
+        behind = np.array([abs(bearing(*case.start, *case.goal)) > math.radians(120) for case in cases])
         results[name] = {"reachable": float(hit.mean()), "behind": float(behind.mean()),
                          "behind_reachable": float(hit[behind].mean()) if behind.any() else math.nan}
     return results

@@ -100,6 +100,20 @@ def test_bad_relabelling_count_is_refused():
         load_config("no-curriculum", ["her.traces=true"])
 
 
+def test_stored_trials_get_their_hindsight_copies_and_lose_their_maps_when_no_network_reads_them():
+    config = load_config("smoke", ["her.goals=2", "network.map_view=none", "td3.buffer_size=1000"])
+    attempt = real_attempt(steps=12)
+    trial = Trial(None, attempt, None, TrialRecord(0, False, 0.0, 5.0, 3.0, 12, 0))
+    buffers = make_buffers(config)
+    torch.manual_seed(0)
+    store(trial, buffers, make_relabeller(config), maps=make_network(config).map_view != "none")
+    student = buffers["student"]
+    assert len(student) == 12 * 3
+    stored = student.storage.get(torch.arange(len(student)))
+    assert stored["occupancy"].shape[1:] == (3, 1, 1) and not stored["occupancy"].any()
+    assert torch.equal(stored["state"][:12], attempt["state"])
+
+
 def teacher_drive_and_attempt(steps=30):
     """A teacher's drive (teacher transitions) and a student attempt whose goal is where it ended."""
     drive = real_attempt(steps=steps, seed=5)

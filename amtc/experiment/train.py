@@ -253,10 +253,9 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             if not state.warming_up:
                 for trial in trials:
                     group = teacher_group(trial.record.teacher_index)
-                    learners = [(group, "teacher", None)] if group in agents else []
-                    learners.append((STUDENT_GROUP, "student", buffers.get("trace")))
-                    for name, prefix, trace in learners:
-                        steps = student_steps if name == STUDENT_GROUP else config.td3.gradient_steps
+                    learners = [(group, "teacher", None, config.td3.gradient_steps)] if group in agents else []
+                    learners.append((STUDENT_GROUP, "student", buffers.get("trace"), student_steps))
+                    for name, prefix, trace, steps in learners:
                         step_losses = update(agents[name], buffers[name], steps, trace)
                         for key, value in step_losses.items():
                             state.losses[f"{prefix}_{key}"].append(value)

@@ -90,10 +90,9 @@ class HindsightRelabeller:
             },
             batch_size=[length],
         )
+        goal_maps = attempt["occupancy"][:1, GOAL_CHANNEL:GOAL_CHANNEL + 1].expand(length, -1, -1, -1)
         for key in ("occupancy", ("next", "occupancy")):
-            maps = teacher.get(key)
-            goal_maps = attempt["occupancy"][:1, GOAL_CHANNEL:GOAL_CHANNEL + 1]
-            drive.set(key, torch.cat([maps, goal_maps.expand(length, -1, -1, -1)], 1))
+            drive.set(key, torch.cat([teacher.get(key), goal_maps], 1))
         return self._toward(drive, goal_column.clone(), draw=False)
 
     def _toward(self, transitions: TensorDict, goals: torch.Tensor, draw: bool = True) -> TensorDict:
