@@ -119,6 +119,7 @@ def test_overrides_win_over_the_preset_and_keep_its_other_keys():
         ("network.head=[64,0]", "network.head"),
         ("network.map_pool=0", "network.map_pool"),
         ("network.car_frame=yes", "network.car_frame"),
+        ("network.goal_bearing=1", "network.goal_bearing"),
         ("eval.max_goal_distance=1.5", "eval.max_goal_distance"),
         ("device=tpu", "device"),
         ("episodes=0", "episodes"),
@@ -312,3 +313,13 @@ def test_help_answers_without_importing_torch():
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "td3.lr=0.0003" in result.stdout and "Adam learning rate" in result.stdout
+
+
+def test_cpu_random_is_the_default_run_in_the_random_layout_reading_a_map_window():
+    config, default = load_config("cpu-random"), load_config("default")
+    assert config.game.layout == "random" and config.network.map_view == "crop"
+    assert dataclasses.replace(
+        config, episodes=default.episodes,
+        game=dataclasses.replace(config.game, layout=default.game.layout),
+        network=dataclasses.replace(config.network, map_view=default.network.map_view),
+    ) == default

@@ -5,7 +5,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkSpec, car_frame_features, max_pool_map, make_action_spec, make_actor, make_critic
+from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkSpec, car_frame_features, goal_bearing_feature, max_pool_map, make_action_spec, make_actor, make_critic
 
 LOW = torch.tensor([0.0, -0.6])
 HIGH = torch.tensor([1.0, 0.6])
@@ -159,6 +159,32 @@ def test_car_frame_features_turn_with_the_car():
     assert torch.allclose(car_frame_features(turned)[:, 9:], car_frame_features(state)[:, 9:], atol=1e-5)
 
 
+def test_goal_bearing_by_hand():
+    # The car at (1, 2) facing +y: a goal 4 m to its left is at +90 degrees, one straight behind
+    # it at 180 (either sign), one ahead at 0, one to its right and a little behind at -135.
+    car = torch.tensor([1.0, 2.0, 0.0, 0.0, 0.5, 0.0, 3.0])
+    goals = torch.tensor([[-3.0, 2.0], [1.0, -1.0], [1.0, 7.0], [3.0, 0.0]])
+    bearing = goal_bearing_feature(torch.cat([car.expand(4, 7), goals], dim=1))
+    assert bearing.shape == (4, 1)
+    assert torch.allclose(bearing[:, 0].abs(), torch.tensor([0.5, 1.0, 0.0, 0.75]), atol=1e-6)
+    assert bearing[0, 0] > 0 and bearing[3, 0] < 0
+
+
+def test_goal_bearing_reaches_only_the_student():
+    network = replace(LIGHT, map_view="none", car_frame=True, goal_bearing=True)
+    student = ConvActor(state_dim=9, map_channels=3, network=network, action_low=LOW, action_high=HIGH)
+    teacher = ConvActor(state_dim=7, map_channels=2, network=network, action_low=LOW, action_high=HIGH)
+    assert student.encoder.vector[0].in_features == 9 + 5 + 1
+    assert teacher.encoder.vector[0].in_features == 7 + 2
+    generator = torch.Generator().manual_seed(6)
+    state, occupancy = observation((5,), 9, 3, generator)
+    action = student(state, occupancy)
+    # The bearing is the last input of the state layer: without its weights the action changes.
+    with torch.no_grad():
+        student.encoder.vector[0].weight[:, -1] = 0.0
+    assert not torch.allclose(student(state, occupancy), action)
+
+
 def test_car_frame_and_map_pool_options_build_working_networks():
     network = replace(LIGHT, map_pool=3, kernels=(5, 3), strides=(2, 2), car_frame=True)
     assert network.map_output_size() == 5
@@ -184,7 +210,7 @@ def test_map_pool_keeps_every_occupied_pixel():
     assert torch.equal(pooled, expected)
 
 
-@pytest.mark.parametrize("kwargs", [dict(map_pool=0), dict(car_frame=1)])
+@pytest.mark.parametrize("kwargs", [dict(map_pool=0), dict(car_frame=1), dict(goal_bearing=1)])
 def test_bad_network_options_raise(kwargs):
     with pytest.raises(ValueError, match="NetworkSpec"):
         replace(LIGHT, **kwargs)

@@ -308,12 +308,13 @@ class NetworkSection(_Section):
     """Actor/critic architecture: a named preset (``light`` for CPUs, ``paper`` for the paper's
     CNN), each key that is not null replacing that part of the preset. ``map_pool`` max-pools the
     map before the convolutions; ``car_frame`` adds the velocity and goal in the car's frame to
-    the state input (:mod:`amtc.learning.networks` documents both)."""
+    the state input, ``goal_bearing`` the goal's bearing (:mod:`amtc.learning.networks` documents
+    all three)."""
 
     SECTION: ClassVar[str] = "network"
 
     OVERRIDES: ClassVar[tuple[str, ...]] = ("conv_channels", "kernels", "strides", "head", "map_pool", "car_frame",
-                                            "map_view", "crop")
+                                            "goal_bearing", "map_view", "crop")
     """The keys that replace the part of :class:`amtc.learning.networks.NetworkSpec` of the same name."""
 
     preset: str = "light"
@@ -330,6 +331,8 @@ class NetworkSection(_Section):
     """null, or max-pool the map by this factor before the convolutions."""
     car_frame: bool | None = None
     """null, or also feed the velocity and the goal in the car's own frame."""
+    goal_bearing: bool | None = None
+    """null, or also feed the student the goal's bearing from the car's heading."""
     map_view: str | None = None
     """null, or what the convolutions see: full (the map), crop (a window around the car) or none."""
     crop: int | None = None

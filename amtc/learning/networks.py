@@ -30,7 +30,7 @@ the 2-core dev machine): a student TD3 update takes about 0.72 s with ``PAPER`` 
     state MLP  S (+2 in the critic) -> 64
     head       1632 -> 128 -> 128 -> 2 (actor) or 1 (critic)
 
-Two options, off in both presets (the ``default`` run config turns ``car_frame`` on):
+Three options, off in both presets (the ``default`` run config turns ``car_frame`` and ``goal_bearing`` on):
 
 - ``map_pool``: max-pool the map by this factor before the convolutions (a coarser map, cheaper
   convolutions; max keeps every occupied pixel).
@@ -39,6 +39,11 @@ Two options, off in both presets (the ``default`` run config turns ``car_frame``
   [forward, left, distance] / 11 m (:func:`car_frame_features`). They are exact functions of the
   observation, so the task is unchanged; the network no longer has to learn the rotation by the
   yaw before it can steer towards a goal.
+- ``goal_bearing``: append the goal's bearing from the car's heading, atan2(left, forward) / pi
+  (:func:`goal_bearing_feature`), to the student's state input. Another exact function of the
+  observation: one number that grows with how far the car must turn, so what the student learns
+  on the goals its teachers set (all within about 125 degrees of the start heading) extends to
+  goals behind it.
 
 Initialisation is PyTorch's default, drawn from the global torch RNG: the caller seeds it
 (``torch.manual_seed``) once before building, and the same seed gives the same networks.
@@ -78,6 +83,8 @@ class NetworkSpec:
     pixel, so obstacles, the car and the goal survive at the coarser resolution."""
     car_frame: bool = False
     """Also feed the state MLP the velocity and (for the student) the goal in the car's own frame."""
+    goal_bearing: bool = False
+    """Also feed the student's state MLP the goal's bearing from the car's heading (rad / pi)."""
     map_view: str = "full"
     """What of the map the convolutions see: ``full`` (the whole map, pooled by ``map_pool``),
     ``crop`` (a ``crop`` x ``crop`` window centred on the car's pixel, north-up) or ``none``
@@ -103,8 +110,9 @@ class NetworkSpec:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
                 raise ValueError(f"NetworkSpec.{name} must be a positive int, got {value!r}")
-        if not isinstance(self.car_frame, bool):
-            raise ValueError(f"NetworkSpec.car_frame must be a bool, got {self.car_frame!r}")
+        for name in ("car_frame", "goal_bearing"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"NetworkSpec.{name} must be a bool, got {getattr(self, name)!r}")
         if self.map_view not in MAP_VIEWS:
             raise ValueError(f"NetworkSpec.map_view must be one of {', '.join(MAP_VIEWS)}, got {self.map_view!r}")
         if isinstance(self.crop, bool) or not isinstance(self.crop, int) or self.crop < 1 or self.crop % 2 == 0:
@@ -180,15 +188,37 @@ def car_frame_features(state: torch.Tensor) -> torch.Tensor:
     The world-frame state makes a network learn the rotation by the yaw before it can steer;
     these features are exact functions of the same state, so they add no information.
     """
+    extra = list(_in_car_frame(state, state[..., 5], state[..., 6]))
+    if state.shape[-1] >= 9:
+        dx, dy = _goal_offset(state)
+        forward, left = _in_car_frame(state, dx, dy)
+        extra += [forward / ARENA_HALF, left / ARENA_HALF, torch.hypot(dx, dy) / ARENA_HALF]
+    return torch.cat([state, torch.stack(extra, dim=-1)], dim=-1)
+
+
+def _in_car_frame(state: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A world-frame vector (x, y) as [forward, left] in the frame of the car of ``state``."""
     yaw = state[..., 4] * math.pi
     cos, sin = torch.cos(yaw), torch.sin(yaw)
-    vx, vy = state[..., 5], state[..., 6]
-    extra = [cos * vx + sin * vy, cos * vy - sin * vx]
-    if state.shape[-1] >= 9:
-        dx, dy = state[..., 7] - state[..., 0], state[..., 8] - state[..., 1]
-        extra += [(cos * dx + sin * dy) / ARENA_HALF, (cos * dy - sin * dx) / ARENA_HALF,
-                  torch.hypot(dx, dy) / ARENA_HALF]
-    return torch.cat([state, torch.stack(extra, dim=-1)], dim=-1)
+    return cos * x + sin * y, cos * y - sin * x
+
+
+def _goal_offset(state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The goal of a student state (goal last) seen from the car, in the world frame (m)."""
+    return state[..., 7] - state[..., 0], state[..., 8] - state[..., 1]
+
+
+def goal_bearing_feature(state: torch.Tensor) -> torch.Tensor:
+    """(..., 1): the goal's bearing seen from the car, atan2(left, forward) / pi in [-1, 1], for a
+    student state (9 entries, goal last).
+
+    An exact function of the state, like the car-frame goal, but one number that grows with how
+    far the car must turn. Teachers cannot reach goals far behind the car in a short drive, so the
+    student sees few of them in training; with the bearing as an input, what it learns about
+    turning towards goals at 90-120 degrees carries on past them.
+    """
+    forward, left = _in_car_frame(state, *_goal_offset(state))
+    return (torch.atan2(left, forward) / math.pi).unsqueeze(-1)
 
 
 def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
@@ -250,7 +280,9 @@ class MapStateEncoder(nn.Module):
         self.crop = network.crop
         self.conv = nn.Sequential(*layers, nn.Flatten()) if self.map_view != "none" else None
         self.car_frame = network.car_frame
-        vector_dim = state_dim + (car_frame_size(state_dim) if self.car_frame else 0) + extra_dim
+        self.goal_bearing = network.goal_bearing and state_dim >= 9
+        vector_dim = (state_dim + (car_frame_size(state_dim) if self.car_frame else 0) + int(self.goal_bearing)
+                      + extra_dim)
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
         self.map_channels = map_channels
         self.map_size = map_size
@@ -260,6 +292,8 @@ class MapStateEncoder(nn.Module):
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
                 extra: torch.Tensor | None = None) -> torch.Tensor:
         vector = car_frame_features(state) if self.car_frame else state
+        if self.goal_bearing:
+            vector = torch.cat([vector, goal_bearing_feature(state)], dim=-1)
         if extra is not None:
             vector = torch.cat([vector, extra], dim=-1)
         if self.conv is None:
