@@ -41,9 +41,9 @@ Three options, off in both presets (the ``default`` run config turns ``car_frame
   yaw before it can steer towards a goal.
 - ``goal_bearing``: append the goal's bearing from the car's heading, atan2(left, forward) / pi
   (:func:`goal_bearing_feature`), to the student's state input. Another exact function of the
-  observation: one number that grows with how far the car must turn, so what the student learns
-  on the goals its teachers set (all within about 125 degrees of the start heading) extends to
-  goals behind it.
+  observation: one number that grows with how far the car must turn. In the default run it made
+  the student learn sooner (docs/results.md); the goals behind the car, which the teachers do not
+  set, gained less.
 
 Initialisation is PyTorch's default, drawn from the global torch RNG: the caller seeds it
 (``torch.manual_seed``) once before building, and the same seed gives the same networks.
@@ -213,9 +213,9 @@ def goal_bearing_feature(state: torch.Tensor) -> torch.Tensor:
     student state (9 entries, goal last).
 
     An exact function of the state, like the car-frame goal, but one number that grows with how
-    far the car must turn. Teachers cannot reach goals far behind the car in a short drive, so the
-    student sees few of them in training; with the bearing as an input, what it learns about
-    turning towards goals at 90-120 degrees carries on past them.
+    far the car must turn, where the car-frame goal turns a goal behind the car into a sign change
+    of ``forward``. Teachers in short drives set almost no goals behind the car, so a feature that
+    extends smoothly past the goals they do set is the one the student can extrapolate along.
     """
     forward, left = _in_car_frame(state, *_goal_offset(state))
     return (torch.atan2(left, forward) / math.pi).unsqueeze(-1)
