@@ -168,6 +168,10 @@ def test_goal_bearing_by_hand():
     assert bearing.shape == (4, 1)
     assert torch.allclose(bearing[:, 0].abs(), torch.tensor([0.5, 1.0, 0.0, 0.75]), atol=1e-6)
     assert bearing[0, 0] > 0 and bearing[3, 0] < 0
+    # With the car-frame features the bearing comes last, from the same car-frame goal.
+    state = torch.cat([car.expand(4, 7), goals], dim=1)
+    assert torch.equal(car_frame_features(state, goal_bearing=True),
+                       torch.cat([car_frame_features(state), bearing], dim=1))
 
 
 def test_goal_bearing_reaches_only_the_student():

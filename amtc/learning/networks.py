@@ -181,9 +181,10 @@ def car_frame_size(state_dim: int) -> int:
     return 2 + (3 if state_dim >= 9 else 0)
 
 
-def car_frame_features(state: torch.Tensor) -> torch.Tensor:
+def car_frame_features(state: torch.Tensor, goal_bearing: bool = False) -> torch.Tensor:
     """``state`` with the car-frame velocity [forward, left] (m/s) appended, and for a student
-    state (9 entries, goal last) the goal [forward, left, distance] / ``ARENA_HALF``.
+    state (9 entries, goal last) the goal [forward, left, distance] / ``ARENA_HALF`` (then, with
+    ``goal_bearing``, :func:`goal_bearing_feature` from the same car-frame goal).
 
     The world-frame state makes a network learn the rotation by the yaw before it can steer;
     these features are exact functions of the same state, so they add no information.
@@ -193,6 +194,8 @@ def car_frame_features(state: torch.Tensor) -> torch.Tensor:
         dx, dy = _goal_offset(state)
         forward, left = _in_car_frame(state, dx, dy)
         extra += [forward / ARENA_HALF, left / ARENA_HALF, torch.hypot(dx, dy) / ARENA_HALF]
+        if goal_bearing:
+            extra.append(_bearing(forward, left))
     return torch.cat([state, torch.stack(extra, dim=-1)], dim=-1)
 
 
@@ -217,8 +220,12 @@ def goal_bearing_feature(state: torch.Tensor) -> torch.Tensor:
     of ``forward``. Teachers in short drives set almost no goals behind the car, so a feature that
     extends smoothly past the goals they do set is the one the student can extrapolate along.
     """
-    forward, left = _in_car_frame(state, *_goal_offset(state))
-    return (torch.atan2(left, forward) / math.pi).unsqueeze(-1)
+    return _bearing(*_in_car_frame(state, *_goal_offset(state))).unsqueeze(-1)
+
+
+def _bearing(forward: torch.Tensor, left: torch.Tensor) -> torch.Tensor:
+    """atan2(left, forward) / pi: the bearing of a car-frame vector, in [-1, 1]."""
+    return torch.atan2(left, forward) / math.pi
 
 
 def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
@@ -291,9 +298,12 @@ class MapStateEncoder(nn.Module):
 
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
                 extra: torch.Tensor | None = None) -> torch.Tensor:
-        vector = car_frame_features(state) if self.car_frame else state
-        if self.goal_bearing:
-            vector = torch.cat([vector, goal_bearing_feature(state)], dim=-1)
+        if self.car_frame:
+            vector = car_frame_features(state, goal_bearing=self.goal_bearing)
+        elif self.goal_bearing:
+            vector = torch.cat([state, goal_bearing_feature(state)], dim=-1)
+        else:
+            vector = state
         if extra is not None:
             vector = torch.cat([vector, extra], dim=-1)
         if self.conv is None:
