@@ -2,7 +2,11 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make_buffer
+import numpy as np
+
+from amtc.experiment.builders import make_buffers, replay_bytes
+from amtc.experiment.config import load_config
+from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make_buffer, pack_maps, unpack_maps
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
@@ -120,3 +124,67 @@ def test_buffer_checkpoint_packs_binary_maps_and_keeps_other_bytes():
     for key in ("occupancy", "counts", ("next", "occupancy")):
         assert torch.equal(restored[:12][key], original[:12][key])
         assert restored[:12][key].dtype == torch.uint8
+
+
+def _map_transitions(n, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+    maps = (torch.rand(n, 3, 75, 75, generator=generator) < 0.3).to(torch.uint8)
+    return TensorDict({"occupancy": maps, "state": torch.arange(float(n)).unsqueeze(-1),
+                       "next": {"occupancy": maps.roll(1, 0)}}, batch_size=[n])
+
+
+def test_packed_maps_are_np_packbits_and_unpack_to_the_same_maps():
+    maps = _map_transitions(5)["occupancy"]
+    packed = pack_maps(maps)
+    assert packed.shape == (5, 3, 704)
+    assert np.array_equal(packed.numpy(), np.packbits(maps.reshape(5, 3, -1).numpy(), axis=-1))
+    assert torch.equal(unpack_maps(packed, 75, 75), maps)
+    with pytest.raises(ValueError, match="only 0 and 1"):
+        pack_maps(maps * 2)
+    with pytest.raises(ValueError, match="packed maps of 75 x 75"):
+        unpack_maps(maps, 75, 75)
+
+
+def test_a_packing_buffer_stores_an_eighth_and_samples_what_a_plain_buffer_samples():
+    data = _map_transitions(40)
+    plain, packed = make_buffer(64, 16), make_buffer(64, 16, packed_maps=True)
+    plain.extend(data)
+    packed.extend(data)
+    assert torch.equal(data["next", "occupancy"], _map_transitions(40)["next", "occupancy"])
+    stored = packed.storage._storage
+    assert stored["occupancy"].shape == (64, 3, 704) and stored["next", "occupancy"].shape == (64, 3, 704)
+    for seed in range(3):
+        torch.manual_seed(seed)
+        expected = plain.sample()
+        torch.manual_seed(seed)
+        got = packed.sample()
+        for key in ("state", "occupancy", ("next", "occupancy")):
+            assert torch.equal(got[key], expected[key]) and got[key].dtype == expected[key].dtype
+    assert torch.equal(packed[:40]["occupancy"], data["occupancy"])
+
+
+def test_a_packing_buffer_resumes_from_its_checkpoint_and_from_one_with_whole_maps():
+    data = _map_transitions(12)
+    whole, packed = make_buffer(20, 4), make_buffer(20, 4, packed_maps=True)
+    whole.extend(data)
+    packed.extend(data)
+    for state in (buffer_state_dict(packed), buffer_state_dict(whole)):
+        restored = make_buffer(20, 4, packed_maps=True)
+        load_buffer_state_dict(restored, state)
+        assert restored.storage._storage["occupancy"].shape == (20, 3, 704)
+        for key in ("occupancy", ("next", "occupancy")):
+            assert torch.equal(restored[:12][key], data[key])
+
+
+def test_runs_whose_networks_read_maps_pack_them_in_replay():
+    for preset, packs in (("cpu-random", True), ("default", False)):
+        config = load_config(preset)
+        buffers = make_buffers(config)
+        trial = _map_transitions(3)
+        maps = trial["occupancy"] if packs else torch.zeros(3, 3, 1, 1, dtype=torch.uint8)
+        trial.set("occupancy", maps)
+        trial.set(("next", "occupancy"), maps)
+        buffers["student"].extend(trial)
+        assert buffers["student"].storage._storage["occupancy"].shape[1:] == ((3, 704) if packs else (3, 1, 1))
+        assert torch.equal(buffers["student"][:3]["occupancy"], maps)
+    assert replay_bytes(load_config("cpu-random"), buffers) < 2.5e9

@@ -98,13 +98,15 @@ def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) ->
 
 
 def make_buffers(config: Config) -> dict:
-    """A replay buffer per learning group, and the teachers' traces unless there are none."""
+    """A replay buffer per learning group, and the teachers' traces unless there are none; maps,
+    when the networks read them, kept 8 pixels to a byte."""
     groups = [STUDENT_GROUP]
     if teachers_learn(config.game.curriculum):
         groups += [teacher_group(k) for k in range(config.game.n_teachers)]
     if has_teachers(config.game.curriculum):
         groups.append("trace")
-    return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size) for group in groups}
+    packed = reads_maps(config)
+    return {group: make_buffer(config.td3.buffer_size, config.td3.batch_size, packed_maps=packed) for group in groups}
 
 
 def reads_maps(config: Config) -> bool:
@@ -113,11 +115,13 @@ def reads_maps(config: Config) -> bool:
 
 
 def replay_bytes(config: Config, groups) -> int:
-    """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``)."""
+    """Memory the replay buffers take once allocated (each at its full ``td3.buffer_size``; maps
+    packed 8 pixels to a byte, or one zero a channel when the networks read none)."""
     maps = reads_maps(config)
 
     def size(space) -> int:
-        parts = [part.shape if maps or name != "occupancy" else part.shape[:1]
+        parts = [part.shape if name != "occupancy" else
+                 (part.shape[0], -(-part.shape[1] * part.shape[2] // 8)) if maps else part.shape[:1]
                  for name, part in space.spaces.items()]
         return sum(int(np.prod(shape)) * part.dtype.itemsize for shape, part in zip(parts, space.spaces.values()))
 

@@ -1,6 +1,8 @@
 """Replay buffers of per-agent transitions, and their compact form in checkpoints.
 
-Buffers are TorchRL ``TensorDictReplayBuffer`` s on ``LazyTensorStorage`` (maps stay uint8).
+Buffers are TorchRL ``TensorDictReplayBuffer`` s on ``LazyTensorStorage``. Buffers of networks
+that read maps keep them 8 pixels to a byte (:class:`PackedMaps`), and give them back whole, as
+uint8 0/1 maps, when sampled.
 """
 
 from __future__ import annotations
@@ -9,6 +11,63 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.transforms import Transform
+
+from amtc.envs.raster import MAP_PIXELS
+
+MAP_KEYS = ("occupancy", ("next", "occupancy"))
+"""Where transitions hold their maps (trace rows have no ``next``)."""
+
+_BIT_SHIFTS = torch.arange(7, -1, -1, dtype=torch.uint8)
+"""Bit ``i`` of a packed byte is pixel ``8 * byte + i``, most significant first (``np.packbits``)."""
+
+
+def pack_maps(maps: torch.Tensor) -> torch.Tensor:
+    """uint8 0/1 maps [..., H, W] as uint8 [..., ceil(H * W / 8)], 8 pixels a byte."""
+    if maps.dtype != torch.uint8 or maps.ndim < 2:
+        raise ValueError(f"maps must be uint8 [..., H, W], got {maps.dtype} {tuple(maps.shape)}")
+    if maps.numel() and int(maps.max()) > 1:
+        raise ValueError(f"maps must hold only 0 and 1 to be packed, found {int(maps.max())}")
+    pixels = maps.shape[-2] * maps.shape[-1]
+    n_bytes = -(-pixels // 8)
+    flat = torch.nn.functional.pad(maps.reshape(*maps.shape[:-2], pixels), (0, 8 * n_bytes - pixels))
+    return (flat.reshape(*flat.shape[:-1], n_bytes, 8) << _BIT_SHIFTS).sum(-1, dtype=torch.uint8)
+
+
+def unpack_maps(packed: torch.Tensor, height: int, width: int) -> torch.Tensor:
+    """The uint8 0/1 maps [..., height, width] that :func:`pack_maps` was given."""
+    if packed.dtype != torch.uint8 or packed.shape[-1:] != (-(-height * width // 8),):
+        raise ValueError(f"expected uint8 [..., {-(-height * width // 8)}] packed maps of {height} x {width}, "
+                         f"got {packed.dtype} {tuple(packed.shape)}")
+    bits = (packed.unsqueeze(-1) >> _BIT_SHIFTS) & 1
+    return bits.reshape(*packed.shape[:-1], -1)[..., : height * width].reshape(*packed.shape[:-1], height, width)
+
+
+class PackedMaps(Transform):
+    """A replay buffer transform: maps packed 8 pixels to a byte when stored, whole when sampled.
+
+    A student transition of a map-reading run (two 3 x 75 x 75 maps) then takes 4.3 KB instead of
+    34 KB, so the cpu-random run's buffers take about 2 GB instead of 15. Unpacking costs about
+    5 ms a batch of 256 on one core, next to 6 ms for gathering the whole maps it no longer copies.
+    Sampling draws the same indices as a buffer without it, so runs are unchanged.
+    """
+
+    def __init__(self, pixels: int = MAP_PIXELS):
+        keys = list(MAP_KEYS)
+        super().__init__(in_keys=keys, out_keys=keys, in_keys_inv=keys, out_keys_inv=keys)
+        self.set_missing_tolerance(True)
+        self.pixels = pixels
+
+    def _apply_transform(self, packed: torch.Tensor) -> torch.Tensor:
+        return unpack_maps(packed, self.pixels, self.pixels)
+
+    def _inv_apply_transform(self, maps: torch.Tensor) -> torch.Tensor:
+        return pack_maps(maps)
+
+
+def packs_maps(buffer: TensorDictReplayBuffer) -> bool:
+    """Whether ``buffer`` keeps its maps packed (see :class:`PackedMaps`)."""
+    return any(isinstance(transform, PackedMaps) for transform in buffer.transform)
 
 
 def without_maps(transitions: TensorDict) -> TensorDict:
@@ -23,9 +82,11 @@ def without_maps(transitions: TensorDict) -> TensorDict:
     return stripped
 
 
-def make_buffer(size: int, batch_size: int) -> TensorDictReplayBuffer:
-    """A uniform replay buffer of ``size`` transitions, sampled ``batch_size`` at a time."""
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size)
+def make_buffer(size: int, batch_size: int, packed_maps: bool = False) -> TensorDictReplayBuffer:
+    """A uniform replay buffer of ``size`` transitions, sampled ``batch_size`` at a time; with
+    ``packed_maps``, its maps are stored 8 pixels to a byte (:class:`PackedMaps`)."""
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size,
+                                  transform=PackedMaps() if packed_maps else None)
 
 
 _PACKED = "packed_bits"
@@ -66,8 +127,8 @@ def _unpack_binary(value) -> torch.Tensor:
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
     """The buffer's ``state_dict`` with only its filled rows, its 0/1 maps packed 8 to a byte.
 
-    A checkpoint of the previous default run (buffers with maps) was about 0.22 GB instead of
-    1.5 GB; the storage in memory is unchanged (allocated at its full size, maps one byte a pixel).
+    A checkpoint of a run whose buffers kept maps one byte a pixel was about 0.22 GB instead of
+    1.5 GB; maps that :class:`PackedMaps` stores are packed already and are saved as they are.
     """
     state = buffer.state_dict()
     storage = state["_storage"]
@@ -78,13 +139,20 @@ def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
 
 
 def load_buffer_state_dict(buffer: TensorDictReplayBuffer, state: dict) -> None:
-    """Restore :func:`buffer_state_dict`, padding the rows back to the storage's full size."""
+    """Restore :func:`buffer_state_dict`, padding the rows back to the storage's full size.
+
+    Whole maps saved from a buffer that kept them one byte a pixel are packed on the way in when
+    ``buffer`` packs its maps, so such checkpoints resume too.
+    """
     storage = state["_storage"]
     if storage.get("initialized"):
         size = buffer.storage.max_size
+        packing = packs_maps(buffer)
 
         def pad(value) -> torch.Tensor:
             tensor = _unpack_binary(value)
+            if packing and tensor.dtype == torch.uint8 and tensor.ndim == 4 and tensor.shape[-2:] == (MAP_PIXELS, MAP_PIXELS):
+                tensor = pack_maps(tensor)
             full = torch.zeros((size, *tensor.shape[1:]), dtype=tensor.dtype)
             full[: tensor.shape[0]] = tensor
             return full
