@@ -11,7 +11,6 @@ import os
 
 import numpy as np
 import torch
-from tensordict.nn import TensorDictSequential
 
 from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.envs.layouts import RandomLayout
@@ -22,7 +21,6 @@ from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_c
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer
-from amtc.learning.start_pose import START_DIM, RememberStart
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
@@ -73,10 +71,9 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
     network = make_network(config)
     agents: dict[str, TD3Agent] = {}
     if teachers_learn(config.game.curriculum):
-        teacher_state_dim = 7 + (START_DIM if config.network.teacher_start else 0)
         for k in range(config.game.n_teachers):
             agents[teacher_group(k)] = make_agent(
-                state_dim=teacher_state_dim, map_channels=2, network=network, hyperparameters=hyper, device=device
+                state_dim=7, map_channels=2, network=network, hyperparameters=hyper, device=device
             )
     use_bc = config.bc.weight > 0 and has_teachers(config.game.curriculum)
     teacher_actors = [agents[teacher_group(k)].actor for k in range(config.game.n_teachers)] \
@@ -96,8 +93,6 @@ def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) ->
     for k in range(config.game.n_teachers):
         group = teacher_group(k)
         policies[group] = agents[group].exploration_policy if explore and group in agents else uniform
-        if config.network.teacher_start and policies[group] is not uniform:
-            policies[group] = TensorDictSequential(RememberStart(), policies[group])
     policies[STUDENT_GROUP] = agents[STUDENT_GROUP].exploration_policy if explore else uniform
     return policies
 
@@ -139,8 +134,7 @@ def replay_bytes(config: Config, groups) -> int:
         elif group == STUDENT_GROUP:
             total += 2 * size(student_space()) + action + step + 8  # + int64 teacher index
         else:
-            start = 4 * START_DIM if config.network.teacher_start else 0
-            total += 2 * (size(teacher_space()) + start) + action + step
+            total += 2 * size(teacher_space()) + action + step
     return total * config.td3.buffer_size
 
 

@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 
 import yaml
 
-from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, TEACHERS
+from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -337,8 +337,6 @@ class NetworkSection(_Section):
     """null, or what the convolutions see: full (the map), crop (a window around the car) or none."""
     crop: int | None = None
     """null, or the side (odd, pixels) of the crop window around the car."""
-    teacher_start: bool = False
-    """the teachers' networks also read the trial's start pose (amtc.learning.start_pose)."""
 
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
@@ -483,12 +481,6 @@ class Config(_Section):
                 "bc.target must be trace when game.curriculum is random (random teachers have no "
                 "actor to query; their recorded traces are what the student clones)"
             )
-        if self.network.teacher_start and self.game.curriculum != TEACHERS:
-            raise ConfigError(f"network.teacher_start needs learning teachers (game.curriculum: {TEACHERS}), "
-                              f"got game.curriculum {self.game.curriculum}")
-        if self.network.teacher_start and self.bc.weight != 0 and self.bc.target == "policy":
-            raise ConfigError("network.teacher_start needs bc.target trace (bc.target policy queries the "
-                              "teachers' actors on student states, which carry no start pose)")
         if self.game.curriculum == NO_CURRICULUM and self.her.traces:
             raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:

@@ -42,7 +42,6 @@ from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.replay import load_buffer_state_dict, without_maps
-from amtc.learning.start_pose import with_start
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
@@ -59,18 +58,16 @@ EXTENSIBLE_KEYS = ("episodes",)
 
 
 def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, maps: bool,
-          drives: bool = False, teacher_start: bool = False) -> None:
-    """A finished trial into the buffers: the teacher's transitions (with ``teacher_start``, their
-    states carrying the trial's start pose) and trace, the student's attempt and its hindsight
-    copies, and with ``drives`` the teacher's drive as student transitions and their copies;
-    without their maps when the networks read none."""
+          drives: bool = False) -> None:
+    """A finished trial into the buffers: the teacher's transitions and trace, the student's
+    attempt and its hindsight copies, and with ``drives`` the teacher's drive as student
+    transitions and their copies; without their maps when the networks read none."""
     keep = (lambda transitions: transitions) if maps else without_maps
     attempts = [keep(trial.student)]
     if trial.teacher is not None:
         group = teacher_group(trial.record.teacher_index)
         if group in buffers:
-            teacher = with_start(trial.teacher) if teacher_start else trial.teacher
-            buffers[group].extend(keep(teacher))
+            buffers[group].extend(keep(trial.teacher))
         buffers["trace"].extend(keep(trial.trace))
         if drives:
             attempts.append(keep(relabeller.drive(trial.teacher, trial.student)))
@@ -251,8 +248,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
             trials = assembler.add(batch)
             for trial in trials:
-                store(trial, buffers, relabeller, maps, drives=config.her.traces,
-                      teacher_start=config.network.teacher_start)
+                store(trial, buffers, relabeller, maps, drives=config.her.traces)
                 state.record(trial, config.game.curriculum)
             if not state.warming_up:
                 for trial in trials:
