@@ -21,7 +21,7 @@ from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_c
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer
-from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
+from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent, return_range
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
@@ -69,17 +69,25 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
         exploration_sigma=td3.exploration_sigma, exploration_correlation=td3.exploration_correlation,
     )
     network = make_network(config)
+    game = config.game
+    teacher_hyper = student_hyper = hyper
+    if td3.clip_targets:
+        teacher_range = return_range((game.teacher_success_reward, game.teacher_failure_reward), gamma=td3.gamma)
+        student_range = return_range((game.student_success_reward, game.student_failure_reward),
+                                     every_step=(game.student_failure_reward,), gamma=td3.gamma)
+        teacher_hyper = dataclasses.replace(hyper, target_range=teacher_range)
+        student_hyper = dataclasses.replace(hyper, target_range=student_range)
     agents: dict[str, TD3Agent] = {}
     if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):
             agents[teacher_group(k)] = make_agent(
-                state_dim=7, map_channels=2, network=network, hyperparameters=hyper, device=device
+                state_dim=7, map_channels=2, network=network, hyperparameters=teacher_hyper, device=device
             )
     use_bc = config.bc.weight > 0 and has_teachers(config.game.curriculum)
     teacher_actors = [agents[teacher_group(k)].actor for k in range(config.game.n_teachers)] \
         if teachers_learn(config.game.curriculum) else []
     agents[STUDENT_GROUP] = make_agent(
-        state_dim=9, map_channels=3, network=network, hyperparameters=hyper,
+        state_dim=9, map_channels=3, network=network, hyperparameters=student_hyper,
         bc_target=config.bc.target if use_bc else None, bc_weight=config.bc.weight,
         teacher_actors=teacher_actors, device=device,
     )

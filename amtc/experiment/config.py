@@ -286,6 +286,8 @@ class TD3Config(_Section):
     """Gradient steps of each update of Algorithm 1 (one teacher and one student update per trial)."""
     student_gradient_steps: int | None = None
     """null, or the student's gradient steps per update (the teachers keep gradient_steps)."""
+    clip_targets: bool = False
+    """clip each critic's TD target to the returns its sparse rewards allow (amtc.learning.td3.return_range)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")

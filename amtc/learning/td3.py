@@ -26,6 +26,7 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequ
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives.value import TD0Estimator
 
 from amtc.envs.world import TIME_STEP
 from amtc.learning.bc_loss import BCLoss
@@ -52,6 +53,8 @@ class TD3Hyperparameters:
     ``exploration_sigma``, restarted at 0 on each agent's first turn of a trial."""
     critic_loss: str = "l2"
     """TorchRL ``distance_loss`` name; "l2" is the TD3 paper's squared error."""
+    target_range: tuple[float, float] | None = None
+    """None, or ``(low, high)``: TD targets are clipped to it (:class:`ClippedTD0Estimator`)."""
 
     def __post_init__(self):
         if not 0.0 <= self.gamma <= 1.0:
@@ -70,10 +73,46 @@ class TD3Hyperparameters:
                 raise ValueError(f"TD3Hyperparameters.{name} must be > 0, got {getattr(self, name)}")
         if isinstance(self.policy_delay, bool) or not isinstance(self.policy_delay, int) or self.policy_delay < 1:
             raise ValueError(f"TD3Hyperparameters.policy_delay must be an int >= 1, got {self.policy_delay!r}")
+        if self.target_range is not None and not (
+            len(self.target_range) == 2 and math.isfinite(self.target_range[0])
+            and math.isfinite(self.target_range[1]) and self.target_range[0] <= self.target_range[1]
+        ):
+            raise ValueError(f"TD3Hyperparameters.target_range must be None or finite (low, high) with low <= high, "
+                             f"got {self.target_range!r}")
         if self.critic_loss not in ("l2", "l1", "smooth_l1"):
             raise ValueError(
                 f"TD3Hyperparameters.critic_loss must be 'l2', 'l1' or 'smooth_l1', got {self.critic_loss!r}"
             )
+
+
+def return_range(final: Sequence[float], every_step: Sequence[float] = (), gamma: float = 0.99) -> tuple[float, float]:
+    """Bounds of the discounted return of an agent rewarded with one of ``final`` at a trial's end
+    and with one of ``every_step`` (possibly) on every step, 0 otherwise.
+
+    A reward r once gives gamma^k r, between 0 and r; one on every step at most r / (1 - gamma).
+    The teachers get one reward at the end; the student too, but its hindsight copies give the
+    failure reward on every step that misses their goal.
+    """
+    horizon = math.inf if gamma >= 1 else 1.0 / (1.0 - gamma)
+    values = [0.0, *final, *(r * horizon for r in every_step if r != 0)]
+    return min(values), max(values)
+
+
+class ClippedTD0Estimator(TD0Estimator):
+    """TorchRL's TD(0) target, clipped to ``[low, high]``.
+
+    With sparse rewards the returns are bounded (:func:`return_range`), but a critic extrapolates
+    past the bounds where it has seen few successes (the student's goals behind the car, where a
+    trained critic was measured at -1.35 to -0.26 with returns in [0, 5]); bootstrapping then carries the
+    error on. Andrychowicz et al. (2017) clip the targets of hindsight DDPG to the return range for this.
+    """
+
+    def __init__(self, *, low: float, high: float, **kwargs):
+        super().__init__(**kwargs)
+        self.low, self.high = float(low), float(high)
+
+    def value_estimate(self, tensordict, *args, **kwargs) -> torch.Tensor:
+        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
 
 
 def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bounded,
@@ -147,6 +186,13 @@ class TD3Agent:
             deactivate_vmap=not vmap_critics,
         )
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
+        if hyperparameters.target_range is not None:
+            low, high = hyperparameters.target_range
+            estimator = ClippedTD0Estimator(low=low, high=high, gamma=hyperparameters.gamma, value_network=None,
+                                            device=self.device)
+            estimator.set_keys(**{name: getattr(self.loss.value_estimator.tensor_keys, name)
+                                  for name in ("value", "reward", "done", "terminated")})
+            self.loss.make_value_estimator(estimator)
         self.target_updater = SoftUpdate(self.loss, tau=hyperparameters.tau)
 
         self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device)
