@@ -1,4 +1,5 @@
 import copy
+import dataclasses
 
 import pytest
 import torch
@@ -8,7 +9,7 @@ from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModu
 
 from amtc.learning.bc_loss import BCLoss
 from amtc.learning.networks import MAP_SIZE, NetworkSpec, make_actor, make_critic
-from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
+from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent, return_range
 
 TINY = NetworkSpec(conv_channels=(4,), kernels=(8,), strides=(8,), state_hidden=8, head=(16,))
 LOW = torch.tensor([0.0, -0.6])
@@ -294,3 +295,42 @@ def test_zero_correlation_keeps_the_papers_iid_gaussian_module():
     assert isinstance(agent.exploration_module, AdditiveGaussianModule)
     with pytest.raises(ValueError, match="exploration_correlation"):
         TD3Hyperparameters(exploration_correlation=1.0)
+
+
+def test_clipped_targets_are_the_td0_targets_clamped_to_the_return_range():
+    torch.manual_seed(0)
+    hyper = TD3Hyperparameters(gamma=0.9, policy_noise=0.0)
+    plain = make_agent(state_dim=7, map_channels=2, network=TINY, hyperparameters=hyper)
+    torch.manual_seed(0)
+    clipped = make_agent(state_dim=7, map_channels=2, network=TINY,
+                         hyperparameters=dataclasses.replace(hyper, target_range=(-0.5, 0.5)))
+    batch = transitions(64, 7, 2, seed=11)
+    batch["next", "reward"] *= 3
+    _, unclipped = plain.loss.value_loss(batch.clone())
+    _, metadata = clipped.loss.value_loss(batch.clone())
+    target = unclipped["target_value"]
+    assert (target < -0.5).any() and (target > 0.5).any()
+    torch.testing.assert_close(metadata["target_value"], target.clamp(-0.5, 0.5))
+    assert set(clipped.state_dict()["loss"]) == set(plain.state_dict()["loss"])
+
+
+def test_return_range_bounds_sparse_and_per_step_rewards():
+    assert return_range((5.0, 0.0)) == (0.0, 5.0)
+    assert return_range((-5.0, 5.0)) == (-5.0, 5.0)
+    low, high = return_range((5.0, -1.0), every_step=(-1.0,), gamma=0.9)
+    assert high == 5.0 and low == pytest.approx(-10.0)
+    with pytest.raises(ValueError, match="target_range"):
+        TD3Hyperparameters(target_range=(1.0, -1.0))
+
+
+def test_clip_targets_gives_each_critic_the_range_of_its_own_rewards():
+    from amtc.experiment.builders import make_agents
+    from amtc.experiment.config import ConfigError, load_config
+
+    agents = make_agents(load_config("default"), torch.device("cpu"))
+    assert agents["student"].hyperparameters.target_range == (0.0, 5.0)
+    assert agents["teacher_0"].hyperparameters.target_range == (-5.0, 5.0)
+    plain = make_agents(load_config("default", ["td3.clip_targets=false"]), torch.device("cpu"))
+    assert all(agent.hyperparameters.target_range is None for agent in plain.values())
+    with pytest.raises(ConfigError, match="td3.clip_targets"):
+        load_config("default", ["td3.clip_targets=1"])

@@ -316,10 +316,13 @@ def test_help_answers_without_importing_torch():
 
 
 def test_cpu_random_is_the_default_run_in_the_random_layout_reading_a_map_window():
+    """Without target clipping: its three seeds were measured before the default took it."""
     config, default = load_config("cpu-random"), load_config("default")
     assert config.game.layout == "random" and config.network.map_view == "crop"
+    assert not config.td3.clip_targets and default.td3.clip_targets
     assert dataclasses.replace(
         config, episodes=default.episodes,
         game=dataclasses.replace(config.game, layout=default.game.layout),
         network=dataclasses.replace(config.network, map_view=default.network.map_view),
+        td3=dataclasses.replace(config.td3, clip_targets=True),
     ) == default
