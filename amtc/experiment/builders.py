@@ -20,7 +20,7 @@ from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
-from amtc.learning.replay import make_buffer
+from amtc.learning.replay import make_buffer, packed_size
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent, return_range
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
@@ -127,11 +127,14 @@ def replay_bytes(config: Config, groups) -> int:
     packed 8 pixels to a byte, or one zero a channel when the networks read none)."""
     maps = reads_maps(config)
 
+    def stored_shape(name: str, shape: tuple) -> tuple:
+        if name != "occupancy":
+            return shape
+        return (shape[0], packed_size(*shape[1:])) if maps else shape[:1]
+
     def size(space) -> int:
-        parts = [part.shape if name != "occupancy" else
-                 (part.shape[0], -(-part.shape[1] * part.shape[2] // 8)) if maps else part.shape[:1]
-                 for name, part in space.spaces.items()]
-        return sum(int(np.prod(shape)) * part.dtype.itemsize for shape, part in zip(parts, space.spaces.values()))
+        return sum(int(np.prod(stored_shape(name, part.shape))) * part.dtype.itemsize
+                   for name, part in space.spaces.items())
 
     action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
     per_group = {"trace": size(student_space()) + action}

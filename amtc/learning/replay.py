@@ -22,6 +22,11 @@ _BIT_SHIFTS = torch.arange(7, -1, -1, dtype=torch.uint8)
 """Bit ``i`` of a packed byte is pixel ``8 * byte + i``, most significant first (``np.packbits``)."""
 
 
+def packed_size(height: int, width: int) -> int:
+    """Bytes a packed ``height`` x ``width`` map channel takes (the last byte padded with zeros)."""
+    return -(-height * width // 8)
+
+
 def pack_maps(maps: torch.Tensor) -> torch.Tensor:
     """uint8 0/1 maps [..., H, W] as uint8 [..., ceil(H * W / 8)], 8 pixels a byte."""
     if maps.dtype != torch.uint8 or maps.ndim < 2:
@@ -29,15 +34,15 @@ def pack_maps(maps: torch.Tensor) -> torch.Tensor:
     if maps.numel() and int(maps.max()) > 1:
         raise ValueError(f"maps must hold only 0 and 1 to be packed, found {int(maps.max())}")
     pixels = maps.shape[-2] * maps.shape[-1]
-    n_bytes = -(-pixels // 8)
+    n_bytes = packed_size(maps.shape[-2], maps.shape[-1])
     flat = torch.nn.functional.pad(maps.reshape(*maps.shape[:-2], pixels), (0, 8 * n_bytes - pixels))
     return (flat.reshape(*flat.shape[:-1], n_bytes, 8) << _BIT_SHIFTS).sum(-1, dtype=torch.uint8)
 
 
 def unpack_maps(packed: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """The uint8 0/1 maps [..., height, width] that :func:`pack_maps` was given."""
-    if packed.dtype != torch.uint8 or packed.shape[-1:] != (-(-height * width // 8),):
-        raise ValueError(f"expected uint8 [..., {-(-height * width // 8)}] packed maps of {height} x {width}, "
+    if packed.dtype != torch.uint8 or packed.shape[-1:] != (packed_size(height, width),):
+        raise ValueError(f"expected uint8 [..., {packed_size(height, width)}] packed maps of {height} x {width}, "
                          f"got {packed.dtype} {tuple(packed.shape)}")
     bits = (packed.unsqueeze(-1) >> _BIT_SHIFTS) & 1
     return bits.reshape(*packed.shape[:-1], -1)[..., : height * width].reshape(*packed.shape[:-1], height, width)

@@ -185,13 +185,15 @@ class TD3Agent:
             delay_qvalue=True,
             deactivate_vmap=not vmap_critics,
         )
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
-        if hyperparameters.target_range is not None:
+        if hyperparameters.target_range is None:
+            self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
+        else:
             low, high = hyperparameters.target_range
             estimator = ClippedTD0Estimator(low=low, high=high, gamma=hyperparameters.gamma, value_network=None,
                                             device=self.device)
-            estimator.set_keys(**{name: getattr(self.loss.value_estimator.tensor_keys, name)
-                                  for name in ("value", "reward", "done", "terminated")})
+            keys = self.loss.tensor_keys
+            estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
+                               terminated=keys.terminated)
             self.loss.make_value_estimator(estimator)
         self.target_updater = SoftUpdate(self.loss, tau=hyperparameters.tau)
 
