@@ -326,3 +326,10 @@ def test_cpu_random_is_the_default_run_in_the_random_layout_reading_a_map_window
         network=dataclasses.replace(config.network, map_view=default.network.map_view),
         td3=dataclasses.replace(config.td3, clip_targets=True),
     ) == default
+
+
+def test_clipped_targets_without_discount_need_a_zero_failure_reward():
+    with pytest.raises(ConfigError, match="td3.clip_targets needs td3.gamma < 1"):
+        load_config("default", ["td3.gamma=1", "game.student_failure_reward=-1"])
+    assert load_config("default", ["td3.gamma=1"]).td3.clip_targets
+    assert load_config("default", ["td3.gamma=1", "game.student_failure_reward=-1", "td3.clip_targets=false"])

@@ -483,6 +483,12 @@ class Config(_Section):
                 "bc.target must be trace when game.curriculum is random (random teachers have no "
                 "actor to query; their recorded traces are what the student clones)"
             )
+        if self.td3.clip_targets and self.td3.gamma >= 1 and self.game.student_failure_reward != 0:
+            raise ConfigError(
+                f"td3.clip_targets needs td3.gamma < 1 when game.student_failure_reward is not 0 (got "
+                f"{self.game.student_failure_reward}): the student's hindsight copies earn it on every "
+                f"step, so undiscounted returns have no bound to clip to"
+            )
         if self.game.curriculum == NO_CURRICULUM and self.her.traces:
             raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:

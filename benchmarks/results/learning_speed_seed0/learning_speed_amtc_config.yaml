@@ -8,6 +8,7 @@ game:
   n_teachers: 1
   goals_per_teacher: 4
   teacher_steps: 60
+  teacher_max_distance: null
   student_steps: 90
   success_radius: 1.0
   student_success_reward: 5.0
@@ -36,14 +37,18 @@ td3:
   buffer_size: 200000
   gradient_steps: 8
   student_gradient_steps: 16
+  clip_targets: true
 network:
   preset: light
   conv_channels: null
   kernels: null
   strides: null
-  head: null
+  head:
+  - 64
+  - 64
   map_pool: null
   car_frame: true
+  goal_bearing: true
   map_view: none
   crop: null
 bc:

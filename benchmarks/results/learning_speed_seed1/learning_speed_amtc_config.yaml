@@ -36,14 +36,18 @@ td3:
   buffer_size: 200000
   gradient_steps: 8
   student_gradient_steps: 16
+  clip_targets: true
 network:
   preset: light
   conv_channels: null
   kernels: null
   strides: null
-  head: null
+  head:
+  - 64
+  - 64
   map_pool: null
   car_frame: true
+  goal_bearing: true
   map_view: none
   crop: null
 bc:
