@@ -7,9 +7,10 @@ from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 
+from amtc.envs.rules import return_range
 from amtc.learning.bc_loss import BCLoss
 from amtc.learning.networks import MAP_SIZE, NetworkSpec, make_actor, make_critic
-from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent, return_range
+from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 
 TINY = NetworkSpec(conv_channels=(4,), kernels=(8,), strides=(8,), state_hidden=8, head=(16,))
 LOW = torch.tensor([0.0, -0.6])

@@ -1,5 +1,5 @@
-"""The rules every part of amtc shares, defined once: what success is, the game's phases, and
-the kinds of curriculum a run can play.
+"""The rules every part of amtc shares, defined once: what success is, the game's phases, the
+kinds of curriculum a run can play, and the returns its sparse rewards allow.
 
 Success: the student reaches a goal when, after one of its steps, the car's position (its base,
 see :class:`amtc.envs.world.CarWorld`) lies within ``success_radius`` of the goal, boundary
@@ -49,3 +49,16 @@ def has_teachers(curriculum: str) -> bool:
 def teachers_learn(curriculum: str) -> bool:
     """Whether the teachers are learning agents with networks, buffers and updates."""
     return curriculum == TEACHERS
+
+
+def return_range(final: Sequence[float], every_step: Sequence[float] = (), gamma: float = 0.99) -> tuple[float, float]:
+    """Bounds of the discounted return of an agent rewarded with one of ``final`` at a trial's end
+    and with one of ``every_step`` (possibly) on every step, 0 otherwise.
+
+    A reward r once gives gamma^k r, between 0 and r; one on every step at most r / (1 - gamma).
+    The teachers get one reward at the end; the student too, but its hindsight copies give the
+    failure reward on every step that misses their goal.
+    """
+    horizon = math.inf if gamma >= 1 else 1.0 / (1.0 - gamma)
+    values = [0.0, *final, *(r * horizon for r in every_step if r != 0)]
+    return min(values), max(values)

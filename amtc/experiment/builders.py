@@ -21,7 +21,7 @@ from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_c
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer, packed_size
-from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent, return_range
+from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
@@ -69,14 +69,11 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
         exploration_sigma=td3.exploration_sigma, exploration_correlation=td3.exploration_correlation,
     )
     network = make_network(config)
-    game = config.game
     teacher_hyper = student_hyper = hyper
     if td3.clip_targets:
-        teacher_range = return_range((game.teacher_success_reward, game.teacher_failure_reward), gamma=td3.gamma)
-        student_range = return_range((game.student_success_reward, game.student_failure_reward),
-                                     every_step=(game.student_failure_reward,), gamma=td3.gamma)
-        teacher_hyper = dataclasses.replace(hyper, target_range=teacher_range)
-        student_hyper = dataclasses.replace(hyper, target_range=student_range)
+        ranges = config.target_ranges()
+        teacher_hyper = dataclasses.replace(hyper, target_range=ranges["teacher"])
+        student_hyper = dataclasses.replace(hyper, target_range=ranges["student"])
     agents: dict[str, TD3Agent] = {}
     if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):

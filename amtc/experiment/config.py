@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 
 import yaml
 
-from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS
+from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -287,7 +287,7 @@ class TD3Config(_Section):
     student_gradient_steps: int | None = None
     """null, or the student's gradient steps per update (the teachers keep gradient_steps)."""
     clip_targets: bool = False
-    """clip each critic's TD target to the returns its sparse rewards allow (amtc.learning.td3.return_range)."""
+    """clip each critic's TD target to the returns its sparse rewards allow (Config.target_ranges)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
@@ -483,7 +483,8 @@ class Config(_Section):
                 "bc.target must be trace when game.curriculum is random (random teachers have no "
                 "actor to query; their recorded traces are what the student clones)"
             )
-        if self.td3.clip_targets and self.td3.gamma >= 1 and self.game.student_failure_reward != 0:
+        ranges = self.target_ranges().values()
+        if self.td3.clip_targets and not all(math.isfinite(low) and math.isfinite(high) for low, high in ranges):
             raise ConfigError(
                 f"td3.clip_targets needs td3.gamma < 1 when game.student_failure_reward is not 0 (got "
                 f"{self.game.student_failure_reward}): the student's hindsight copies earn it on every "
@@ -496,6 +497,17 @@ class Config(_Section):
                 f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "
                 f"got {self.bc.weight}"
             )
+
+    def target_ranges(self) -> dict[str, tuple[float, float]]:
+        """The returns each role's sparse rewards allow (:func:`amtc.envs.rules.return_range`),
+        which ``td3.clip_targets`` clips its critic's targets to: a teacher's one reward at the end;
+        the student's at the end, or on every step of a hindsight copy that misses its goal."""
+        game, gamma = self.game, self.td3.gamma
+        return {
+            "teacher": return_range((game.teacher_success_reward, game.teacher_failure_reward), gamma=gamma),
+            "student": return_range((game.student_success_reward, game.student_failure_reward),
+                                    every_step=(game.student_failure_reward,), gamma=gamma),
+        }
 
 
 _SECTIONS = ("game", "collector", "td3", "network", "bc", "her", "eval", "log")

@@ -85,26 +85,14 @@ class TD3Hyperparameters:
             )
 
 
-def return_range(final: Sequence[float], every_step: Sequence[float] = (), gamma: float = 0.99) -> tuple[float, float]:
-    """Bounds of the discounted return of an agent rewarded with one of ``final`` at a trial's end
-    and with one of ``every_step`` (possibly) on every step, 0 otherwise.
-
-    A reward r once gives gamma^k r, between 0 and r; one on every step at most r / (1 - gamma).
-    The teachers get one reward at the end; the student too, but its hindsight copies give the
-    failure reward on every step that misses their goal.
-    """
-    horizon = math.inf if gamma >= 1 else 1.0 / (1.0 - gamma)
-    values = [0.0, *final, *(r * horizon for r in every_step if r != 0)]
-    return min(values), max(values)
-
-
 class ClippedTD0Estimator(TD0Estimator):
     """TorchRL's TD(0) target, clipped to ``[low, high]``.
 
-    With sparse rewards the returns are bounded (:func:`return_range`), but a critic extrapolates
-    past the bounds where it has seen few successes (the student's goals behind the car, where a
-    trained critic was measured at -1.35 to -0.26 with returns in [0, 5]); bootstrapping then carries the
-    error on. Andrychowicz et al. (2017) clip the targets of hindsight DDPG to the return range for this.
+    With sparse rewards the returns are bounded (:func:`amtc.envs.rules.return_range`), but a
+    critic extrapolates past the bounds where it has seen few successes (the student's goals
+    behind the car, where a trained critic was measured at -1.35 to -0.26 with returns in
+    [0, 5]); bootstrapping then carries the error on. Andrychowicz et al. (2017) clip the targets
+    of hindsight DDPG to the return range for this.
     """
 
     def __init__(self, *, low: float, high: float, **kwargs):
