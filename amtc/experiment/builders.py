@@ -20,6 +20,7 @@ from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
+from amtc.learning.n_step import DISCOUNT, NStep
 from amtc.learning.replay import make_buffer, packed_size
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
@@ -74,6 +75,8 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
         ranges = config.target_ranges()
         teacher_hyper = dataclasses.replace(hyper, target_range=ranges["teacher"])
         student_hyper = dataclasses.replace(hyper, target_range=ranges["student"])
+    if td3.student_n_step > 1:
+        student_hyper = dataclasses.replace(student_hyper, discount_key=DISCOUNT)
     agents: dict[str, TD3Agent] = {}
     if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):
@@ -168,6 +171,15 @@ def make_relabeller(config: Config) -> HindsightRelabeller | None:
     game = config.game
     return HindsightRelabeller(config.her.goals, game.success_radius, game.student_success_reward,
                                game.student_failure_reward)
+
+
+def make_n_step(config: Config) -> NStep | None:
+    """The student's n-step transitions (``td3.student_n_step`` > 1), or None for TD(0)."""
+    if config.td3.student_n_step == 1:
+        return None
+    game = config.game
+    return NStep(config.td3.student_n_step, config.td3.gamma, game.success_radius, game.student_success_reward,
+                 game.student_failure_reward)
 
 
 EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack"}

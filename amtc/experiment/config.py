@@ -288,6 +288,8 @@ class TD3Config(_Section):
     """null, or the student's gradient steps per update (the teachers keep gradient_steps)."""
     clip_targets: bool = False
     """clip each critic's TD target to the returns its sparse rewards allow (Config.target_ranges)."""
+    student_n_step: int = 1
+    """1 (TD(0)), or n: the student learns from n-step returns of its attempts and their copies (amtc.learning.n_step)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
@@ -296,7 +298,7 @@ class TD3Config(_Section):
         for name in ("policy_noise", "noise_clip", "exploration_sigma"):
             self._require(name, 0 <= getattr(self, name) < math.inf, ">= 0 and finite")
         self._require("exploration_correlation", 0 <= self.exploration_correlation < 1, "in [0, 1)")
-        self._positive("policy_delay", "batch_size", "buffer_size", "gradient_steps")
+        self._positive("policy_delay", "batch_size", "buffer_size", "gradient_steps", "student_n_step")
         self._require("student_gradient_steps", self.student_gradient_steps is None or self.student_gradient_steps > 0,
                       "null or a positive integer")
         if self.buffer_size < self.batch_size:

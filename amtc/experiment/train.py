@@ -33,7 +33,7 @@ from tqdm import tqdm
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.builders import (
     EVAL_SET_TITLES, check_replay_memory, evaluate, make_agents, make_buffers, make_env, make_eval_sets,
-    make_policies, make_relabeller, reads_maps,
+    make_n_step, make_policies, make_relabeller, reads_maps,
 )
 from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
                                         save_checkpoint, set_aside)
@@ -41,6 +41,7 @@ from amtc.experiment.config import Config, ConfigError, resolve_device, save_con
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.learning.hindsight import HindsightRelabeller
+from amtc.learning.n_step import NStep
 from amtc.learning.replay import load_buffer_state_dict, without_maps
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import Trial, TrialAssembler
@@ -58,10 +59,11 @@ EXTENSIBLE_KEYS = ("episodes",)
 
 
 def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, maps: bool,
-          drives: bool = False) -> None:
+          drives: bool = False, n_step: NStep | None = None) -> None:
     """A finished trial into the buffers: the teacher's transitions and trace, the student's
     attempt and its hindsight copies, and with ``drives`` the teacher's drive as student
-    transitions and their copies; without their maps when the networks read none."""
+    transitions and their copies; without their maps when the networks read none. With
+    ``n_step``, the student's transitions are stored in their n-step form."""
     keep = (lambda transitions: transitions) if maps else without_maps
     attempts = [keep(trial.student)]
     if trial.teacher is not None:
@@ -72,9 +74,10 @@ def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, m
         if drives:
             attempts.append(keep(relabeller.drive(trial.teacher, trial.student)))
     for attempt in attempts:
-        buffers[STUDENT_GROUP].extend(attempt)
+        buffers[STUDENT_GROUP].extend(attempt if n_step is None else n_step.attempt(attempt))
         if relabeller is not None and relabeller.k:
-            buffers[STUDENT_GROUP].extend(relabeller.relabel(attempt))
+            copies = relabeller.relabel(attempt)
+            buffers[STUDENT_GROUP].extend(copies if n_step is None else n_step.copies(attempt, copies))
 
 
 def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, float]:
@@ -207,6 +210,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             cleanup.callback(run.close)
         assembler = TrialAssembler(config.collector.num_envs)
         relabeller = make_relabeller(config)
+        n_step = make_n_step(config)
         maps = reads_maps(config)
         state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
                            next_eval=config.eval.every_episodes,
@@ -248,7 +252,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
             trials = assembler.add(batch)
             for trial in trials:
-                store(trial, buffers, relabeller, maps, drives=config.her.traces)
+                store(trial, buffers, relabeller, maps, drives=config.her.traces, n_step=n_step)
                 state.record(trial, config.game.curriculum)
             if not state.warming_up:
                 for trial in trials:
