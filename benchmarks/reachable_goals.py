@@ -11,8 +11,10 @@ of hand-made manoeuvres and calls the goal reachable if any of them reaches it:
 the reachable share: a student that scores above it has found a better manoeuvre, one that
 scores far below it has room to learn. Each attempt runs in
 :class:`amtc.envs.goal_reaching.GoalReachingEnv` reset to the case, as evaluation runs it.
+``--behind`` also lists, for each held-out goal behind the car, how many of the family's turning
+manoeuvres reach it and in how few steps: how much room the 90 steps leave.
 
-    python -m benchmarks.reachable_goals [--config PRESET] [key=value ...]
+    python -m benchmarks.reachable_goals [--config PRESET] [--behind] [key=value ...]
 """
 
 from __future__ import annotations
@@ -48,8 +50,8 @@ def state_bearing(state: np.ndarray) -> float:
 
 
 def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_steps: int, side: int,
-            pursuit_throttle: float) -> bool:
-    """One manoeuvre on one case; whether it reached the goal."""
+            pursuit_throttle: float) -> int | None:
+    """One manoeuvre on one case: the steps it took to reach the goal, or None if it did not."""
     lock = float(ACTION_HIGH[1])
     observation, _ = env.reset(options={"layout": case.layout, "pose": case.start, "goal": case.goal})
     for step in range(env.max_steps):
@@ -59,18 +61,42 @@ def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_ste
             action = (pursuit_throttle, float(np.clip(PURSUIT_GAIN * state_bearing(observation["state"]), -lock, lock)))
         observation, _, terminated, truncated, info = env.step(np.array(action, dtype=np.float32))
         if terminated or truncated:
-            return bool(info["success"])
-    return False
+            return step + 1 if info["success"] else None
+    return None
+
+
+def family(turning_only: bool = False) -> list[tuple[float, int, int, float]]:
+    """The manoeuvres (turn throttle, turn steps, side, pursuit throttle), shortest turns first;
+    plain pursuit (no turn) once, unless ``turning_only``."""
+    manoeuvres = itertools.product(TURN_THROTTLES, TURN_STEPS, (1, -1), PURSUIT_THROTTLES)
+    kept = (m for m in manoeuvres if m[1] > 0 or (not turning_only and m[0] == TURN_THROTTLES[0] and m[2] == 1))
+    return sorted(kept, key=lambda manoeuvre: manoeuvre[1])
+
+
+def _env(max_steps: int, success_radius: float) -> GoalReachingEnv:
+    return GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius, spawn_margin=0.5)
 
 
 def reachable(cases: Sequence[EvalCase], max_steps: int, success_radius: float) -> np.ndarray:
     """bool (len(cases),): whether some manoeuvre of the family reaches each case's goal."""
-    env = GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius, spawn_margin=0.5)
-    family = list(itertools.product(TURN_THROTTLES, TURN_STEPS, (1, -1), PURSUIT_THROTTLES))
-    family = sorted((m for m in family if m[1] > 0 or (m[0] == TURN_THROTTLES[0] and m[2] == 1)),
-                    key=lambda manoeuvre: manoeuvre[1])
+    env = _env(max_steps, success_radius)
     try:
-        return np.array([any(attempt(env, case, *manoeuvre) for manoeuvre in family) for case in cases])
+        return np.array([any(attempt(env, case, *manoeuvre) is not None for manoeuvre in family())
+                         for case in cases])
+    finally:
+        env.close()
+
+
+def margins(cases: Sequence[EvalCase], max_steps: int, success_radius: float) -> list[tuple[int, int | None]]:
+    """For each case: (how many of the family's turning manoeuvres reach its goal, the fewest
+    steps any of them takes, or None)."""
+    env = _env(max_steps, success_radius)
+    try:
+        results = []
+        for case in cases:
+            steps = [s for s in (attempt(env, case, *m) for m in family(turning_only=True)) if s is not None]
+            results.append((len(steps), min(steps) if steps else None))
+        return results
     finally:
         env.close()
 
@@ -88,11 +114,31 @@ def measure(preset: str | None = None, overrides: Sequence[str] = ()) -> dict[st
     return results
 
 
+def behind_margins(preset: str | None = None, overrides: Sequence[str] = ()) -> list[dict[str, float]]:
+    """For each goal of the held-out set (``train``) behind the car (> 120 degrees off the start
+    heading): its bearing (degrees), distance (m) and :func:`margins`."""
+    config = load_config(preset, overrides)
+    cases = [case for case in make_eval_sets(config)["train"] if abs(bearing(*case.start, *case.goal)) > math.radians(120)]
+    rows = []
+    for case, (count, fewest) in zip(cases, margins(cases, config.eval.max_steps, config.game.success_radius)):
+        rows.append({"bearing": math.degrees(abs(bearing(*case.start, *case.goal))), "distance": case.distance,
+                     "manoeuvres": count, "fewest_steps": fewest})
+    return rows
+
+
 def main() -> None:
-    args = preset_arguments(__doc__.splitlines()[0])
+    args = preset_arguments(__doc__.splitlines()[0], ("behind", "also list how many manoeuvres reach each held-out "
+                                                                "goal behind the car, and in how few steps"))
     print("| held-out set | reachable | goals behind the car (> 120 deg) | of those reachable |\n|---|---|---|---|")
     for name, r in measure(args.config, args.overrides).items():
         print(f"| {name} | {r['reachable']:.2f} | {r['behind']:.2f} | {r['behind_reachable']:.2f} |")
+    if args.behind:
+        total = len(family(turning_only=True))
+        print(f"\n| held-out goal behind: bearing (deg), distance (m) | turning manoeuvres that reach it (of {total}) "
+              "| fewest steps |\n|---|---|---|")
+        for row in sorted(behind_margins(args.config, args.overrides), key=lambda r: -r["manoeuvres"]):
+            fewest = "-" if row["fewest_steps"] is None else row["fewest_steps"]
+            print(f"| {row['bearing']:.0f}, {row['distance']:.2f} | {row['manoeuvres']} | {fewest} |")
 
 
 if __name__ == "__main__":

@@ -135,6 +135,8 @@ def test_bad_override_values_name_the_key(override, key):
 
 
 def test_cross_field_errors_name_both_keys():
+    with pytest.raises(ConfigError, match="network.egocentric needs network.car_frame"):
+        load_config("smoke", ["network.egocentric=true", "network.car_frame=null"])
     with pytest.raises(ConfigError, match="td3.buffer_size.*td3.batch_size"):
         TD3Config(batch_size=64, buffer_size=32)
     with pytest.raises(ConfigError, match="bc.weight.*game.curriculum"):

@@ -150,13 +150,49 @@ def test_car_frame_features_turn_with_the_car():
     generator = torch.Generator().manual_seed(3)
     state, _ = observation((16,), 9, 3, generator)
     state[:, 4] = torch.rand(16, generator=generator) * 2 - 1
-    angle = 0.7
-    rot = torch.tensor([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
-    turned = state.clone()
-    for columns in ((0, 1), (5, 6), (7, 8)):
-        turned[:, list(columns)] = state[:, list(columns)] @ rot.T
-    turned[:, 4] = state[:, 4] + angle / math.pi
+    turned = moved_scene(state, angle=0.7)
     assert torch.allclose(car_frame_features(turned)[:, 9:], car_frame_features(state)[:, 9:], atol=1e-5)
+
+
+def moved_scene(state, angle, shift=(0.0, 0.0)):
+    """Student states [N, 9] of the same scene (car, velocity, goal) rotated by ``angle`` about
+    the origin, then shifted by ``shift`` (m)."""
+    rot = torch.tensor([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    moved = state.clone()
+    for columns in ((0, 1), (5, 6), (7, 8)):
+        moved[:, list(columns)] = state[:, list(columns)] @ rot.T
+    moved[:, [0, 1]] += torch.tensor(shift)
+    moved[:, [7, 8]] += torch.tensor(shift)
+    moved[:, 4] = torch.remainder(state[:, 4] + angle / math.pi + 1.0, 2.0) - 1.0
+    return moved
+
+
+def test_an_egocentric_student_acts_and_values_alike_wherever_the_scene_stands():
+    network = replace(LIGHT, map_view="none", car_frame=True, goal_bearing=True, egocentric=True)
+    torch.manual_seed(0)
+    actor = ConvActor(state_dim=9, map_channels=3, network=network, action_low=LOW, action_high=HIGH)
+    critic = ConvCritic(state_dim=9, map_channels=3, network=network)
+    world_frame = ConvActor(state_dim=9, map_channels=3, network=replace(network, egocentric=False),
+                            action_low=LOW, action_high=HIGH)
+    assert actor.encoder.vector[0].in_features == 2 + 5 + 1
+    generator = torch.Generator().manual_seed(7)
+    state, occupancy = observation((32,), 9, 3, generator)
+    state[:, 4] = torch.rand(32, generator=generator) * 2 - 1
+    moved = moved_scene(state, angle=2.1, shift=(-4.0, 3.5))
+    action = actor(state, occupancy)
+    torch.testing.assert_close(actor(moved, occupancy), action, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(critic(moved, occupancy, action), critic(state, occupancy, action),
+                               atol=1e-5, rtol=1e-5)
+    assert not torch.allclose(world_frame(moved, occupancy), world_frame(state, occupancy), atol=1e-3)
+    # Roll and pitch stay: they are the same at every pose, and the network still reads them.
+    tilted = state.clone()
+    tilted[:, 2] += 0.2
+    assert not torch.allclose(actor(tilted, occupancy), action)
+    # Teachers keep their whole state.
+    teacher = ConvActor(state_dim=7, map_channels=2, network=network, action_low=LOW, action_high=HIGH)
+    assert teacher.encoder.vector[0].in_features == 7 + 2
+    with pytest.raises(ValueError, match="egocentric needs car_frame"):
+        replace(LIGHT, egocentric=True)
 
 
 def test_goal_bearing_by_hand():

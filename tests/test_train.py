@@ -129,6 +129,10 @@ def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
     for agent in agents.values():
         assert agent.actor.module.encoder.car_frame
         assert agent.actor.module.encoder.map_pool == 3
+    egocentric = make_agents(load_config("smoke", ["network.egocentric=true"]),
+                             torch.device("cpu"))
+    assert egocentric["student"].actor.module.encoder.egocentric
+    assert not egocentric["teacher_0"].actor.module.encoder.egocentric
     for cases in make_eval_sets(config).values():
         assert all(2.0 <= case.distance <= 4.5 for case in cases)
 

@@ -20,7 +20,7 @@ from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
-from amtc.learning.n_step import DISCOUNT, NStep
+from amtc.learning.n_step import NStep
 from amtc.learning.replay import make_buffer, packed_size
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
@@ -76,7 +76,7 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
         teacher_hyper = dataclasses.replace(hyper, target_range=ranges["teacher"])
         student_hyper = dataclasses.replace(hyper, target_range=ranges["student"])
     if td3.student_n_step > 1:
-        student_hyper = dataclasses.replace(student_hyper, discount_key=DISCOUNT)
+        student_hyper = dataclasses.replace(student_hyper, n_step=True)
     agents: dict[str, TD3Agent] = {}
     if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):

@@ -318,7 +318,7 @@ class NetworkSection(_Section):
     SECTION: ClassVar[str] = "network"
 
     OVERRIDES: ClassVar[tuple[str, ...]] = ("conv_channels", "kernels", "strides", "head", "map_pool", "car_frame",
-                                            "goal_bearing", "map_view", "crop")
+                                            "goal_bearing", "map_view", "crop", "egocentric")
     """The keys that replace the part of :class:`amtc.learning.networks.NetworkSpec` of the same name."""
 
     preset: str = "light"
@@ -341,12 +341,17 @@ class NetworkSection(_Section):
     """null, or what the convolutions see: full (the map), crop (a window around the car) or none."""
     crop: int | None = None
     """null, or the side (odd, pixels) of the crop window around the car."""
+    egocentric: bool | None = None
+    """null, or the student's state input keeps only roll, pitch and the car-frame features."""
 
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
         self._require("map_pool", self.map_pool is None or self.map_pool > 0, "null or a positive integer")
         self._require("map_view", self.map_view is None or self.map_view in MAP_VIEWS, f"null or one of {', '.join(MAP_VIEWS)}")
         self._require("crop", self.crop is None or (self.crop > 0 and self.crop % 2 == 1), "null or an odd positive integer")
+        if self.egocentric and self.car_frame is not True:
+            raise ConfigError(f"network.egocentric needs network.car_frame: true (the car-frame features are what it "
+                              f"keeps of the state), got network.car_frame: {self.car_frame}")
         for name in ("conv_channels", "kernels", "strides", "head"):
             value = getattr(self, name)
             ok = value is None or (len(value) > 0 and all(v > 0 for v in value))

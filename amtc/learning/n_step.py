@@ -5,8 +5,8 @@ bootstraps. An n-step transition carries it n steps at once: from ``(s_t, a_t)``
 
 - ``next.reward``: ``r_t + gamma r_{t+1} + ... + gamma^(m-1) r_{t+m-1}``,
 - ``next.state`` / ``next.occupancy``: the state after step ``t + m - 1``,
-- ``discount``: ``gamma^m``, which the TD target multiplies the bootstrapped value by
-  (:class:`amtc.learning.td3.ClippedTD0Estimator` with ``discount_key``),
+- ``steps_to_next_obs``: ``m``; TorchRL's TD(0) target then bootstraps with ``gamma^m``
+  (the key its ``MultiStep`` transform writes, which ``TD0Estimator`` reads),
 
 with ``m = n``, or fewer where the attempt ends first: on its first terminal step (a success;
 ``next.terminated``, no bootstrap) or at its last step (``next.truncated`` as the attempt's last
@@ -24,10 +24,12 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
+from amtc.envs.rules import reached
 from amtc.learning.hindsight import GOAL, GOAL_CHANNEL
 
-DISCOUNT = "discount"
-"""The key of a transition's bootstrap discount, ``gamma^m``, float32 [1]."""
+STEPS = "steps_to_next_obs"
+"""The key of a transition's number of steps m to its next state, int64 [1]; TorchRL's value
+estimators discount the bootstrapped value by ``gamma^m`` when a batch carries it."""
 
 
 class NStep:
@@ -46,9 +48,7 @@ class NStep:
         """``transitions`` [L] (time order), each step made an n-step transition."""
         length = transitions.shape[0]
         steps = torch.arange(length)
-        window = steps[:, None] + torch.arange(self.n)[None, :]
-        valid = window < length
-        index = window.clamp(max=length - 1)
+        index, valid = self._window(steps, length)
         rewards = transitions["next", "reward"].reshape(-1)[index]
         terminal = transitions["next", "terminated"].reshape(-1)[index] & valid
         return self._combine(transitions, transitions.clone(), steps, rewards, terminal, valid, goals=None)
@@ -59,15 +59,19 @@ class NStep:
         if length == 0 or copies.shape[0] % length:
             raise ValueError(f"expected k copies of each of the attempt's {length} steps, got {copies.shape[0]}")
         steps = torch.arange(length).repeat_interleave(copies.shape[0] // length)
-        window = steps[:, None] + torch.arange(self.n)[None, :]
-        valid = window < length
-        index = window.clamp(max=length - 1)
+        index, valid = self._window(steps, length)
         goals = copies["state"][:, GOAL]
-        positions = attempt["next", "state"][:, :2].double()[index]
-        offsets = positions - goals.double()[:, None, :]
-        terminal = (torch.hypot(offsets[..., 0], offsets[..., 1]) <= self.success_radius) & valid
+        positions = attempt["next", "state"][:, :2][index]
+        terminal = torch.tensor([[reached(position, goal, self.success_radius)[0] for position in window]
+                                 for window, goal in zip(positions.tolist(), goals.tolist())]) & valid
         rewards = torch.where(terminal, self.success_reward, self.failure_reward)
         return self._combine(attempt, copies, steps, rewards, terminal, valid, goals=goals)
+
+    def _window(self, steps: torch.Tensor, length: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """(index, valid) [C, n]: the attempt's steps ``t .. t + n - 1`` from each of ``steps``
+        (clamped to its last step) and whether each lies inside the attempt."""
+        window = steps[:, None] + torch.arange(self.n)[None, :]
+        return window.clamp(max=length - 1), window < length
 
     def _combine(self, attempt: TensorDict, out: TensorDict, steps: torch.Tensor, rewards: torch.Tensor,
                  terminal: torch.Tensor, valid: torch.Tensor, goals: torch.Tensor | None) -> TensorDict:
@@ -93,5 +97,5 @@ class NStep:
         out["next", "terminated"] = terminated.unsqueeze(-1)
         out["next", "truncated"] = truncated.unsqueeze(-1)
         out["next", "done"] = (terminated | truncated).unsqueeze(-1)
-        out[DISCOUNT] = (self.gamma ** m.double()).to(torch.float32).unsqueeze(-1)
+        out[STEPS] = m.unsqueeze(-1)
         return out

@@ -67,6 +67,8 @@ from amtc.envs.raster import PIXEL_SIZE
 MAP_SIZE = 75
 ACTION_DIM = 2
 MAP_VIEWS = ("full", "crop", "none")
+EGOCENTRIC_STATE = (2, 3)
+"""The entries of a state that do not depend on where the car is or how it heads: roll, pitch."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +93,9 @@ class NetworkSpec:
     (no map: the state alone)."""
     crop: int = 21
     """Side of the ``crop`` window in pixels (odd; 21 pixels is 6.7 m)."""
+    egocentric: bool = False
+    """The student's state MLP reads only what is the same wherever the car stands and however it
+    heads: roll, pitch and the car-frame features (needs ``car_frame``); teachers are unchanged."""
 
     def __post_init__(self):
         for name in ("conv_channels", "kernels", "strides", "head"):
@@ -110,9 +115,11 @@ class NetworkSpec:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value > 0):
                 raise ValueError(f"NetworkSpec.{name} must be a positive int, got {value!r}")
-        for name in ("car_frame", "goal_bearing"):
+        for name in ("car_frame", "goal_bearing", "egocentric"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"NetworkSpec.{name} must be a bool, got {getattr(self, name)!r}")
+        if self.egocentric and not self.car_frame:
+            raise ValueError("NetworkSpec.egocentric needs car_frame: the car-frame features are what it keeps")
         if self.map_view not in MAP_VIEWS:
             raise ValueError(f"NetworkSpec.map_view must be one of {', '.join(MAP_VIEWS)}, got {self.map_view!r}")
         if isinstance(self.crop, bool) or not isinstance(self.crop, int) or self.crop < 1 or self.crop % 2 == 0:
@@ -288,7 +295,9 @@ class MapStateEncoder(nn.Module):
         self.conv = nn.Sequential(*layers, nn.Flatten()) if self.map_view != "none" else None
         self.car_frame = network.car_frame
         self.goal_bearing = network.goal_bearing and state_dim >= 9
-        vector_dim = (state_dim + (car_frame_size(state_dim) if self.car_frame else 0) + int(self.goal_bearing)
+        self.egocentric = network.egocentric and state_dim >= 9
+        kept_state = len(EGOCENTRIC_STATE) if self.egocentric else state_dim
+        vector_dim = (kept_state + (car_frame_size(state_dim) if self.car_frame else 0) + int(self.goal_bearing)
                       + extra_dim)
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
         self.map_channels = map_channels
@@ -300,6 +309,8 @@ class MapStateEncoder(nn.Module):
                 extra: torch.Tensor | None = None) -> torch.Tensor:
         if self.car_frame:
             vector = car_frame_features(state, goal_bearing=self.goal_bearing)
+            if self.egocentric:
+                vector = vector[..., EGOCENTRIC_STATE + tuple(range(state.shape[-1], vector.shape[-1]))]
         elif self.goal_bearing:
             vector = torch.cat([state, goal_bearing_feature(state)], dim=-1)
         else:

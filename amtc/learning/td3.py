@@ -55,9 +55,9 @@ class TD3Hyperparameters:
     """TorchRL ``distance_loss`` name; "l2" is the TD3 paper's squared error."""
     target_range: tuple[float, float] | None = None
     """None, or ``(low, high)``: TD targets are clipped to it (:class:`ClippedTD0Estimator`)."""
-    discount_key: str | None = None
-    """None, or the batch key of each transition's own bootstrap discount (n-step transitions,
-    :mod:`amtc.learning.n_step`), used instead of ``gamma``."""
+    n_step: bool = False
+    """The batches hold n-step transitions (:mod:`amtc.learning.n_step`), each with its number of
+    steps to its next state; a batch without them is refused rather than bootstrapped with gamma."""
 
     def __post_init__(self):
         if not 0.0 <= self.gamma <= 1.0:
@@ -89,8 +89,8 @@ class TD3Hyperparameters:
 
 
 class ClippedTD0Estimator(TD0Estimator):
-    """TorchRL's TD(0) target, clipped to ``[low, high]``; with ``discount_key``, each
-    transition's own discount (``gamma^m`` of an m-step transition) replaces ``gamma``.
+    """TorchRL's TD(0) target, clipped to ``[low, high]``; with ``n_step``, a batch must say how many
+    steps each transition spans (``steps_to_next_obs``), which TD(0) turns into ``gamma^m``.
 
     With sparse rewards the returns are bounded (:func:`amtc.envs.rules.return_range`), but a
     critic extrapolates past the bounds where it has seen few successes (the student's goals
@@ -99,24 +99,17 @@ class ClippedTD0Estimator(TD0Estimator):
     of hindsight DDPG to the return range for this.
     """
 
-    def __init__(self, *, low: float = -math.inf, high: float = math.inf, discount_key: str | None = None,
-                 **kwargs):
+    def __init__(self, *, low: float = -math.inf, high: float = math.inf, n_step: bool = False, **kwargs):
         super().__init__(**kwargs)
         self.low, self.high = float(low), float(high)
-        self.discount_key = discount_key
+        self.n_step = n_step
 
     def value_estimate(self, tensordict, *args, **kwargs) -> torch.Tensor:
-        if self.discount_key is None:
-            return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
-        keys = self.tensor_keys
-        discount = tensordict.get(self.discount_key, None)
-        if discount is None:
-            raise KeyError(f"the batch has no {self.discount_key!r}: n-step transitions carry their own discount")
-        reward = tensordict.get(("next", keys.reward))
-        next_value = tensordict.get(("next", keys.value))
-        terminated = tensordict.get(("next", keys.terminated))
-        target = reward + discount.to(reward.dtype) * (~terminated).to(reward.dtype) * next_value
-        return target.clamp(self.low, self.high)
+        steps = self.tensor_keys.steps_to_next_obs
+        if self.n_step and tensordict.get(steps, None) is None:
+            raise KeyError(f"the batch has no {steps!r}: n-step transitions bootstrap with their own "
+                           "discount gamma^m, and without m it would be gamma")
+        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
 
 
 def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bounded,
@@ -189,11 +182,11 @@ class TD3Agent:
             delay_qvalue=True,
             deactivate_vmap=not vmap_critics,
         )
-        if hyperparameters.target_range is None and hyperparameters.discount_key is None:
+        if hyperparameters.target_range is None and not hyperparameters.n_step:
             self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
         else:
             low, high = hyperparameters.target_range or (-math.inf, math.inf)
-            estimator = ClippedTD0Estimator(low=low, high=high, discount_key=hyperparameters.discount_key,
+            estimator = ClippedTD0Estimator(low=low, high=high, n_step=hyperparameters.n_step,
                                             gamma=hyperparameters.gamma, value_network=None, device=self.device)
             keys = self.loss.tensor_keys
             estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
