@@ -65,6 +65,16 @@ def attempt(env: GoalReachingEnv, case: EvalCase, turn_throttle: float, turn_ste
     return None
 
 
+def off_heading(case: EvalCase) -> float:
+    """How far (rad, 0 to pi) the case's goal lies off its start heading."""
+    return abs(bearing(*case.start, *case.goal))
+
+
+def is_behind(case: EvalCase) -> bool:
+    """Whether the case's goal lies behind the car: more than 120 degrees off the start heading."""
+    return off_heading(case) > math.radians(120)
+
+
 def family(turning_only: bool = False) -> list[tuple[float, int, int, float]]:
     """The manoeuvres (turn throttle, turn steps, side, pursuit throttle), shortest turns first;
     plain pursuit (no turn) once, unless ``turning_only``."""
@@ -79,9 +89,9 @@ def _env(max_steps: int, success_radius: float) -> GoalReachingEnv:
 
 def reachable(cases: Sequence[EvalCase], max_steps: int, success_radius: float) -> np.ndarray:
     """bool (len(cases),): whether some manoeuvre of the family reaches each case's goal."""
-    env = _env(max_steps, success_radius)
+    env, manoeuvres = _env(max_steps, success_radius), family()
     try:
-        return np.array([any(attempt(env, case, *manoeuvre) is not None for manoeuvre in family())
+        return np.array([any(attempt(env, case, *manoeuvre) is not None for manoeuvre in manoeuvres)
                          for case in cases])
     finally:
         env.close()
@@ -90,11 +100,11 @@ def reachable(cases: Sequence[EvalCase], max_steps: int, success_radius: float) 
 def margins(cases: Sequence[EvalCase], max_steps: int, success_radius: float) -> list[tuple[int, int | None]]:
     """For each case: (how many of the family's turning manoeuvres reach its goal, the fewest
     steps any of them takes, or None)."""
-    env = _env(max_steps, success_radius)
+    env, manoeuvres = _env(max_steps, success_radius), family(turning_only=True)
     try:
         results = []
         for case in cases:
-            steps = [s for s in (attempt(env, case, *m) for m in family(turning_only=True)) if s is not None]
+            steps = [s for s in (attempt(env, case, *m) for m in manoeuvres) if s is not None]
             results.append((len(steps), min(steps) if steps else None))
         return results
     finally:
@@ -108,7 +118,7 @@ def measure(preset: str | None = None, overrides: Sequence[str] = ()) -> dict[st
     results = {}
     for name, cases in make_eval_sets(config).items():
         hit = reachable(cases, config.eval.max_steps, config.game.success_radius)
-        behind = np.array([abs(bearing(*case.start, *case.goal)) > math.radians(120) for case in cases])
+        behind = np.array([is_behind(case) for case in cases])
         results[name] = {"reachable": float(hit.mean()), "behind": float(behind.mean()),
                          "behind_reachable": float(hit[behind].mean()) if behind.any() else math.nan}
     return results
@@ -118,10 +128,10 @@ def behind_margins(preset: str | None = None, overrides: Sequence[str] = ()) -> 
     """For each goal of the held-out set (``train``) behind the car (> 120 degrees off the start
     heading): its bearing (degrees), distance (m) and :func:`margins`."""
     config = load_config(preset, overrides)
-    cases = [case for case in make_eval_sets(config)["train"] if abs(bearing(*case.start, *case.goal)) > math.radians(120)]
+    cases = [case for case in make_eval_sets(config)["train"] if is_behind(case)]
     rows = []
     for case, (count, fewest) in zip(cases, margins(cases, config.eval.max_steps, config.game.success_radius)):
-        rows.append({"bearing": math.degrees(abs(bearing(*case.start, *case.goal))), "distance": case.distance,
+        rows.append({"bearing": math.degrees(off_heading(case)), "distance": case.distance,
                      "manoeuvres": count, "fewest_steps": fewest})
     return rows
 

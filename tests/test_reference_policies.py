@@ -9,7 +9,6 @@ def test_default_held_out_goals_are_reachable_by_pursuit_and_not_by_driving_stra
     assert results["pursuit/train"]["final_distance"] < results["straight/train"]["final_distance"]
 
 
-
 def test_turn_then_pursue_turns_tightly_towards_a_goal_far_off_the_heading_then_pursues():
     import math
 
