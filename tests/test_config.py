@@ -318,15 +318,18 @@ def test_help_answers_without_importing_torch():
 
 
 def test_cpu_random_is_the_default_run_in_the_random_layout_reading_a_map_window():
-    """Without target clipping: its three seeds were measured before the default took it."""
+    """Without target clipping, pose-free inputs and 10-step returns: its three seeds were
+    measured before the default took them."""
     config, default = load_config("cpu-random"), load_config("default")
     assert config.game.layout == "random" and config.network.map_view == "crop"
     assert not config.td3.clip_targets and default.td3.clip_targets
+    assert not config.network.egocentric and default.network.egocentric
+    assert config.td3.student_n_step == 1 and default.td3.student_n_step == 10
     assert dataclasses.replace(
         config, episodes=default.episodes,
         game=dataclasses.replace(config.game, layout=default.game.layout),
-        network=dataclasses.replace(config.network, map_view=default.network.map_view),
-        td3=dataclasses.replace(config.td3, clip_targets=True),
+        network=dataclasses.replace(config.network, map_view=default.network.map_view, egocentric=True),
+        td3=dataclasses.replace(config.td3, clip_targets=True, student_n_step=10),
     ) == default
 
 

@@ -8,7 +8,6 @@ game:
   n_teachers: 1
   goals_per_teacher: 4
   teacher_steps: 60
-  teacher_max_distance: null
   student_steps: 90
   success_radius: 1.0
   student_success_reward: 5.0
@@ -38,6 +37,7 @@ td3:
   gradient_steps: 8
   student_gradient_steps: 16
   clip_targets: true
+  student_n_step: 10
 network:
   preset: light
   conv_channels: null
@@ -51,6 +51,7 @@ network:
   goal_bearing: true
   map_view: none
   crop: null
+  egocentric: true
 bc:
   weight: 2.0
   target: trace

@@ -37,6 +37,7 @@ td3:
   gradient_steps: 8
   student_gradient_steps: 16
   clip_targets: true
+  student_n_step: 10
 network:
   preset: light
   conv_channels: null
@@ -50,6 +51,7 @@ network:
   goal_bearing: true
   map_view: none
   crop: null
+  egocentric: true
 bc:
   weight: 2.0
   target: trace

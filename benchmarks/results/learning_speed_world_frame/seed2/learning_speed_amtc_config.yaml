@@ -1,5 +1,5 @@
 version: 1
-seed: 1
+seed: 2
 device: auto
 threads: 1
 episodes: 720
@@ -37,7 +37,6 @@ td3:
   gradient_steps: 8
   student_gradient_steps: 16
   clip_targets: true
-  student_n_step: 10
 network:
   preset: light
   conv_channels: null
@@ -51,7 +50,6 @@ network:
   goal_bearing: true
   map_view: none
   crop: null
-  egocentric: true
 bc:
   weight: 2.0
   target: trace

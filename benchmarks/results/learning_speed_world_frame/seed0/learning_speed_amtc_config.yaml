@@ -8,6 +8,7 @@ game:
   n_teachers: 1
   goals_per_teacher: 4
   teacher_steps: 60
+  teacher_max_distance: null
   student_steps: 90
   success_radius: 1.0
   student_success_reward: 5.0
@@ -37,7 +38,6 @@ td3:
   gradient_steps: 8
   student_gradient_steps: 16
   clip_targets: true
-  student_n_step: 10
 network:
   preset: light
   conv_channels: null
@@ -51,7 +51,6 @@ network:
   goal_bearing: true
   map_view: none
   crop: null
-  egocentric: true
 bc:
   weight: 2.0
   target: trace
