@@ -8,7 +8,9 @@ with a ``Collector`` and a random policy; (3) the lean adapter (:mod:`amtc.rollo
 networks with car-frame features, Ornstein-Uhlenbeck noise), for each ``--num-envs`` and each
 ``--processes`` (the games split over that many processes, ``collector.processes``); (4) the
 same at the largest ``num_envs`` in one process with uniform random actions instead of the
-networks, which separates the networks' cost from the adapter's and the collector's. Goal: (3)
+networks, which separates the networks' cost from the adapter's and the collector's; (5) (3) at the
+smallest ``num_envs`` with TorchRL's own exploration modules (``TensorDictSequential(actor, noise)``)
+instead of :class:`amtc.learning.fast_exploration.FastExploration`, the same actions. Goal: (3)
 >= 50% of (1). Run: ``python -m benchmarks.collection_speed [--num-envs 8 32 64] [--processes 1 2]``.
 torch runs on one thread, as in training.
 """
@@ -100,14 +102,18 @@ def _wrapper(batches: int, seed: int) -> float:
     return _collect(collector, batches)
 
 
-def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True, processes: int = 1) -> float:
+def _adapter(batches: int, seed: int, num_envs: int, explore: bool = True, processes: int = 1,
+             torchrl_policy: bool = False) -> float:
     config = load_config(None, [f"collector.num_envs={num_envs}", f"collector.processes={processes}",
                                 "game.layout=random", "game.teacher_steps=250", "game.student_steps=375",
                                 f"seed={seed}"])
     torch.manual_seed(seed)
     agents = make_agents(config, torch.device("cpu"))
     env = make_env(config)
-    policy = CurriculumPolicy(make_policies(config, agents, explore=explore), config.game.n_teachers)
+    policies = make_policies(config, agents, explore=explore)
+    if torchrl_policy:  # TorchRL's TensorDictSequential(actor, noise) instead of FastExploration
+        policies = {group: agents[group].exploration_policy for group in policies}
+    policy = CurriculumPolicy(policies, config.game.n_teachers)
     rate = _collect(make_collector(env, policy, frames_per_batch=num_envs * 32), batches)
     env.close()
     return rate
@@ -123,7 +129,7 @@ def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
     torch.set_num_threads(1)
     widest = max(num_envs)
     settings = [(n, p) for n in num_envs for p in processes if p <= n]
-    rates: dict[str, list[float]] = {"game": [], "game_pair": [], "wrapper": [], "uniform": []}
+    rates: dict[str, list[float]] = {"game": [], "game_pair": [], "wrapper": [], "uniform": [], "torchrl_policy": []}
     rates |= {adapter_key(n, p): [] for n, p in settings}
     for repeat in range(repeats):
         rates["game"].append(_game(turns, repeat))
@@ -132,6 +138,7 @@ def measure(repeats: int = 3, turns: int = 3000, batches: int = 10,
         for n, p in settings:
             rates[adapter_key(n, p)].append(_adapter(batches, repeat, n, processes=p))
         rates["uniform"].append(_adapter(batches, repeat, widest, explore=False))
+        rates["torchrl_policy"].append(_adapter(batches, repeat, min(num_envs), torchrl_policy=True))
     return {name: statistics.median(values) for name, values in rates.items()}
 
 
@@ -150,7 +157,9 @@ def main() -> None:
     rows += [(f"(3) lean adapter ({n} games, {p} process{'es' if p > 1 else ''}) + Collector, "
               "exploration policies", r[adapter_key(n, p)])
              for n in args.num_envs for p in args.processes if p <= n]
-    rows += [(f"(4) lean adapter ({widest} games, 1 process) + Collector, uniform random actions", r["uniform"])]
+    rows += [(f"(4) lean adapter ({widest} games, 1 process) + Collector, uniform random actions", r["uniform"]),
+             (f"(5) as (3) with {min(args.num_envs)} games, 1 process, TorchRL's exploration modules as they are "
+              "(the policy before FastExploration)", r["torchrl_policy"])]
     for name, rate in rows:
         print(f"| {name} | {rate:.0f} | {rate / game:.2f} |")
     print("\nGoal: (3) / (1) >= 0.50.")

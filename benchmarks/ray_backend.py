@@ -18,7 +18,7 @@ can print a line when a run really starts rather than when it is queued.
 
 from __future__ import annotations
 
-import ctypes
+import functools
 import os
 import re
 import signal
@@ -35,15 +35,18 @@ import ray
 import ray.cloudpickle
 from ray.exceptions import RayError
 
+import benchmarks.sweep_errors
 from amtc.experiment.config import load_config
 from amtc.experiment.run_dir import CHECKPOINT_DIR
-from benchmarks.sweep import REPO, Job, RunReport, SweepError, can_resume, pending_runs
+from benchmarks.sweep import REPO, Job, RunReport, can_resume, pending_runs, short_of_budget
+from benchmarks.sweep_errors import SweepError, parent_death_signal, trainer_environment, trainer_failure
 
 LOCAL = "local"
 """``ray.init`` address that starts a new local Ray instance sized to this machine."""
 STOP_GRACE_S = 60.0
 """How long a stopped run may take to save its checkpoint after SIGINT before it is killed."""
-_PR_SET_PDEATHSIG = 1
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+"""The signals on which a trainer saves a checkpoint and stops."""
 
 
 @dataclass(frozen=True)
@@ -101,14 +104,14 @@ def connect(address: str | None) -> bool:
     return True
 
 
-def _prepare_trainer() -> None:
+def _prepare_trainer(die_with_worker: Callable[[], None]) -> None:
     """In the training process, before it runs. Ray workers block SIGINT and a child inherits
-    the mask: unblock it, so that a stopped sweep's SIGINT makes the trainer checkpoint and exit.
-    And get SIGKILL when the Ray worker that started it dies, so a killed worker never leaves a
-    trainer holding the run folder's lock (Linux only)."""
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    the mask: unblock the stop signals, so that a stopped sweep's SIGINT makes the trainer
+    checkpoint and exit. And get SIGKILL when the Ray worker that started it dies (Linux), so a
+    killed worker never leaves a trainer holding the run folder's lock: the retry that follows
+    at once could not take it while a trainer stopping on SIGTERM saved its checkpoint."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    die_with_worker()
 
 
 def _wait(process: subprocess.Popen) -> int:
@@ -121,26 +124,6 @@ def _wait(process: subprocess.Popen) -> int:
             pass
 
 
-def _failure(code: int, log: Path) -> str:
-    """Why a trainer failed: the signal that killed it, else the line of its log that says why
-    (its last ``error:`` line, else a traceback's exception, else its last line)."""
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    try:
-        with open(log, "rb") as file:
-            file.seek(max(0, file.seek(0, os.SEEK_END) - 8192))
-            lines = [line.strip() for line in file.read().decode("utf-8", "replace").splitlines()]
-    except OSError as error:
-        return f"exit {code}, no log ({error})"
-    lines = [line for line in lines if line and not line.startswith("#")]
-    errors = [line for line in lines if line.startswith("error:")]
-    exceptions = [line for line in lines if re.match(r"[\w.]+(Error|Exception|Interrupt)\b", line)]
-    return f"exit {code}: " + (errors or exceptions or lines or ["no output"])[-1]
-
-
 def train_on_worker(arguments: list[str], log: str, pythonpath: str, gpus: float):
     """Ray task: run ``python -m amtc.train ARGUMENTS`` on this node, output appended to ``log``.
 
@@ -151,7 +134,7 @@ def train_on_worker(arguments: list[str], log: str, pythonpath: str, gpus: float
     cancels the task (the sweep is stopped) the trainer gets SIGINT, saves a checkpoint and
     exits; it is killed if it takes longer than ``STOP_GRACE_S``."""
     command = [sys.executable, *arguments]
-    environment = dict(os.environ)
+    environment = trainer_environment(dict(os.environ))
     if gpus == 0:
         environment["CUDA_VISIBLE_DEVICES"] = ""
     if os.path.isdir(pythonpath):
@@ -163,7 +146,8 @@ def train_on_worker(arguments: list[str], log: str, pythonpath: str, gpus: float
         output.write(f"# {stamp} on {host} (ray): {subprocess.list2cmdline(command)}\n".encode())
         output.flush()
         process = subprocess.Popen(command, stdout=output, stderr=subprocess.STDOUT, env=environment,
-                                   preexec_fn=_prepare_trainer)
+                                   preexec_fn=functools.partial(_prepare_trainer,
+                                                                parent_death_signal(signal.SIGKILL)))
     try:
         yield ("started", host, process.pid)
         code = _wait(process)
@@ -175,12 +159,13 @@ def train_on_worker(arguments: list[str], log: str, pythonpath: str, gpus: float
             process.kill()
             process.wait()
         raise
-    yield ("ended", code, "" if code == 0 else _failure(code, Path(log)))
+    yield ("ended", code, "" if code == 0 else trainer_failure(code, Path(log)))
 
 
 # Workers on other nodes need not import this repository's benchmarks package: the task and its
 # helpers travel by value; the trainer it starts only needs amtc installed there.
 ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+ray.cloudpickle.register_pickle_by_value(benchmarks.sweep_errors)
 _train_task = ray.remote(max_retries=0)(train_on_worker)
 
 
@@ -276,6 +261,8 @@ def run_sweep_ray(jobs: Sequence[Job], options: RayOptions, *, resume_supported:
             _, code, error = event
             del live[generator]
             if code == 0:
+                error = short_of_budget(attempt.job)
+            if not error:
                 report(f"end     {name(attempt.job)} in {time.monotonic() - attempt.started:.0f} s "
                        f"(attempt {attempt.number})")
                 reports[attempt.job] = RunReport(attempt.job, "ran", attempt.number, elapsed(attempt.job),

@@ -5,8 +5,8 @@
 
 Runs ``measure()`` of ``benchmarks/world_speed.py`` (physics, analytic maps, camera maps),
 ``game_speed.py`` (the AEC game over the bare world), ``collection_speed.py`` (raw game, two raw
-games in two processes, TorchRL's generic wrapper, the lean adapter in one and two processes) and ``update_speed.py`` (one TD3 update, TorchRL against plain
-PyTorch, paper and light networks), and writes their medians, the ratios and the goals of the
+games in two processes, TorchRL's generic wrapper, the lean adapter in one and two processes) and ``update_speed.py`` (the trainer's gradient step against a
+minimal PyTorch one, default and cpu-random presets), and writes their medians, the ratios and the goals of the
 earlier issues with the date and the machine. torch runs on one thread, as in training.
 ``--quick`` uses tiny sizes: its figures are noisy and only show that the suite runs.
 """
@@ -34,14 +34,14 @@ PROFILES = {
         "world": dict(repeats=5, steps=2000),
         "game": dict(repeats=5, steps=3000),
         "collection": dict(repeats=5, num_envs=(8, 32, 64, 96), processes=(1, 2)),
-        "update": [dict(network="paper", batch_size=512, repeats=5, updates=2),
-                   dict(network="light", batch_size=128, repeats=5, updates=4)],
+        "update": [dict(preset="default", repeats=7, steps=32, torchrl=True),
+                   dict(preset="cpu-random", repeats=5, steps=16, torchrl=True)],
     },
     "quick": {
         "world": dict(repeats=1, steps=200),
         "game": dict(repeats=1, steps=300),
         "collection": dict(repeats=1, turns=300, batches=1, num_envs=(2,), processes=(1, 2)),
-        "update": [dict(network="light", batch_size=16, repeats=1, updates=2)],
+        "update": [dict(preset="default", episodes=8, repeats=1, steps=2, overrides=("td3.batch_size=16",))],
     },
 }
 
@@ -54,7 +54,7 @@ def run_suite(profile: dict) -> dict:
         ("world", lambda: world_speed.measure(**profile["world"])),
         ("game", lambda: game_speed.measure(**profile["game"])),
         ("collection", lambda: collection_speed.measure(**profile["collection"])),
-        ("update", lambda: [update_speed.measure(**kwargs) for kwargs in profile["update"]]),
+        ("update", lambda: [r for kwargs in profile["update"] for r in update_speed.measure_preset(**kwargs)]),
     ]
     for name, measure in steps:
         start = time.perf_counter()
@@ -112,6 +112,9 @@ def _collection_rows(collection: dict) -> list[str]:
              for n, p in _adapter_settings(collection)]
     widest = max((n for n, _ in _adapter_settings(collection)), default=None)
     rows.append((f"(4) lean adapter ({widest} games, 1 process) + `Collector`, uniform random actions", "uniform"))
+    smallest = min((n for n, _ in _adapter_settings(collection)), default=None)
+    rows.append((f"(5) as (3), {smallest} games, 1 process, TorchRL's exploration modules (before `FastExploration`)",
+                 "torchrl_policy"))
     return [f"| {label} | {_num(collection.get(key))} | {_num(_over(collection, key), '.2f')} |"
             for label, key in rows]
 
@@ -189,15 +192,17 @@ def render_markdown(results: dict, machine: dict, *, profile: str, command: str,
         "",
         f"## TD3 update (`python -m benchmarks.update_speed`, {results['seconds']['update']:.1f} s)",
         "",
-        "| network | batch | group | TorchRL `TD3Agent.update` (ms) | plain PyTorch (ms) | TorchRL / plain |",
-        "|---|---:|---|---:|---:|---:|",
+        "| preset | batch | group | trainer (ms) | TorchRL `TD3Loss` path (ms) | minimal PyTorch (ms) "
+        "| trainer / minimal (goal: at most 1.5) |",
+        "|---|---:|---|---:|---:|---:|---:|",
     ]
     for u in updates:
-        lines.append(f"| {u.get('network')} | {u.get('batch_size')} | {u.get('group')} "
-                     f"| {_num(1000 * u['torchrl_update_s'], '.1f')} | {_num(1000 * u['plain_update_s'], '.1f')} "
-                     f"| {_num(u.get('torchrl_over_plain'), '.3f')} |")
-    lines += ["", "Medians over repeats of the mean time of consecutive updates (critic every update, "
-                  "actor and target update every 2nd); 1.0 means TorchRL adds nothing."]
+        torchrl_ms = 1000 * u["torchrl_s"] if "torchrl_s" in u else None
+        lines.append(f"| {u.get('preset')} | {u.get('batch_size')} | {u.get('group')} "
+                     f"| {_num(1000 * u['trainer_s'], '.2f')} | {_num(torchrl_ms, '.2f')} "
+                     f"| {_num(1000 * u['minimal_s'], '.2f')} | {_num(u.get('trainer_over_minimal'), '.2f')} |")
+    lines += ["", "Medians over repeats of the mean time of consecutive gradient steps on buffers the preset's own "
+                  "collection filled (critic every step, actor, BC and target update every 2nd)."]
     return "\n".join(lines) + "\n"
 
 

@@ -94,16 +94,24 @@ def step_interpolate(x, y, grid) -> np.ndarray:
 
 def read_metrics(path: str | Path) -> dict[str, np.ndarray]:
     """A run's ``metrics.csv`` as float columns, empty cells as NaN. A torn (unterminated) last
-    line, which a run killed mid-write can leave, is ignored; no rows give empty columns."""
-    text = Path(path).read_text(encoding="utf-8")
+    line, which a run killed mid-write can leave, is ignored; no rows give empty columns. A file
+    that is not such a table raises ``ValueError`` naming it."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path} is not a text (UTF-8) metrics table ({error})") from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
     lines = list(csv.reader(io.StringIO(text)))
     if not lines:
         return {}
     header, rows = lines[0], lines[1:]
+    values = []
     for number, row in enumerate(rows, start=2):
         if len(row) != len(header):
             raise ValueError(f"{path}, line {number}: {len(row)} cells, expected {len(header)}")
-    return {name: np.array([float(row[i]) if row[i] != "" else math.nan for row in rows], dtype=float)
-            for i, name in enumerate(header)}
+        try:
+            values.append([float(cell) if cell != "" else math.nan for cell in row])
+        except ValueError:
+            raise ValueError(f"{path}, line {number}: a cell is not a number") from None
+    return {name: np.array([row[i] for row in values], dtype=float) for i, name in enumerate(header)}

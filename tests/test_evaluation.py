@@ -12,7 +12,7 @@ from tensordict.nn import TensorDictModule
 from amtc.envs import layouts
 from amtc.experiment.builders import make_eval_sets
 from amtc.experiment.config import load_config
-from amtc.experiment.evaluation import (HIT, MISS, EvalCase, evaluate_student, make_eval_cases,
+from amtc.experiment.evaluation import (HIT, MISS, EvalCase, EvalEnvPool, evaluate_student, make_eval_cases,
                                        save_attempts_gif)
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import Box
@@ -135,6 +135,22 @@ def test_results_do_not_depend_on_num_envs():
     np.testing.assert_array_equal(one.attempt_success, three.attempt_success)
     np.testing.assert_array_equal(one.attempt_distance, three.attempt_distance)
     np.testing.assert_array_equal(one.attempt_steps, three.attempt_steps)
+
+
+def test_envs_kept_in_a_pool_give_what_fresh_envs_give():
+    sets = {layout: make_eval_cases(layout, 4, seed=9, max_distance=6.0) for layout in ("random", "racetrack", "empty")}
+    fresh = {name: evaluate_student(steer_to_goal, cases, max_steps=60, num_envs=2) for name, cases in sets.items()}
+    pool = EvalEnvPool(2, max_steps=60, success_radius=1.0)
+    try:
+        for _ in range(2):
+            for name, cases in sets.items():
+                pooled = evaluate_student(steer_to_goal, cases, max_steps=60, num_envs=2, pool=pool)
+                np.testing.assert_array_equal(pooled.attempt_distance, fresh[name].attempt_distance)
+                np.testing.assert_array_equal(pooled.attempt_steps, fresh[name].attempt_steps)
+        with pytest.raises(ValueError, match="pool holds 2 envs of 60 steps"):
+            evaluate_student(steer_to_goal, sets["empty"], max_steps=90, num_envs=2, pool=pool)
+    finally:
+        pool.close()
 
 
 def test_one_batched_policy_call_serves_every_running_attempt():

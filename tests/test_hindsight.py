@@ -213,11 +213,11 @@ def test_map_view_and_crop_are_checked_and_a_crop_network_sees_only_the_window()
 
 
 def test_a_run_with_relabelling_drives_and_no_maps_resumes_exactly(tmp_path):
-    from amtc.experiment.run_dir import metric_columns
+    from amtc.experiment.run_dir import TIME_COLUMNS, metric_columns
     from amtc.experiment.train import train
 
     overrides = ["her.goals=2", "her.traces=true", "network.map_view=none", "log.progress_bar=false"]
-    columns = [c for c in metric_columns(1) if c != "wall_time"]
+    columns = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
 
     def rows(folder):
         import csv

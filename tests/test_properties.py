@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from amtc import teacher_student_v0
 from amtc.envs.goal_reaching import GoalReachingEnv
+from amtc.envs.rules import reached, reached_all
 from amtc.envs.observations import teacher_space
 from amtc.envs.world import CarWorld
 
@@ -159,3 +160,21 @@ def test_teacher_student_game_survives_anything(seed, steps):
         assert_alive(game.unwrapped.world)
     finally:
         game.close()
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(-11, 11, width=32), st.floats(-11, 11, width=32),
+                          st.floats(-11, 11, width=32), st.floats(-11, 11, width=32)), min_size=1, max_size=20),
+       st.sampled_from([0.5, 1.0, 1.5]))
+def test_reached_all_decides_as_reached_pair_by_pair(pairs, radius):
+    positions = np.array([pair[:2] for pair in pairs], dtype=np.float32)
+    goals = np.array([pair[2:] for pair in pairs], dtype=np.float32)
+    expected = [reached(position.tolist(), goal.tolist(), radius)[0] for position, goal in zip(positions, goals)]
+    assert reached_all(positions, goals, radius).tolist() == expected
+
+
+def test_reached_all_on_the_boundary_defers_to_reached():
+    goal = np.array([0.0, 0.0], dtype=np.float32)
+    positions = np.array([[1.0, 0.0], [0.6, 0.8], [np.nextafter(np.float32(1.0), np.float32(2.0)), 0.0]],
+                         dtype=np.float32)
+    assert reached_all(positions, goal, 1.0).tolist() == [reached(p.tolist(), goal.tolist(), 1.0)[0] for p in positions]

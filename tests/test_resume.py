@@ -1,5 +1,6 @@
-"""Checkpoints and exact resume: SIGKILL and SIGINT mid-run, one writer at a time, finished and
-extended runs, corrupt and missing checkpoints, edited configs."""
+"""Checkpoints and exact resume: SIGKILL, SIGINT, SIGTERM and SIGHUP mid-run, one writer at a
+time, finished and extended runs, corrupt and missing checkpoints, edited configs, lost and
+damaged metrics rows."""
 
 import csv
 import os
@@ -14,14 +15,15 @@ import pytest
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
+from amtc.experiment.checkpoint import load_checkpoint
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import metric_columns
+from amtc.experiment.run_dir import TIME_COLUMNS, RunDir, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
 OVERRIDES = ["episodes=6"]
-DETERMINISTIC = [c for c in metric_columns(1) if c != "wall_time"]
+DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
 
 
 def rows(path):
@@ -205,3 +207,73 @@ def test_an_extension_must_extend(whole_run, capsys):
     assert main(["--resume", str(whole_run), "episodes=3"]) == 2
     assert "episodes=3 does not extend the run" in capsys.readouterr().err
     assert folder_bytes(whole_run) == before
+
+
+def test_sigterm_saves_a_checkpoint_and_exits_as_sigint_does(tmp_path):
+    """What Slurm, Kubernetes, systemd and ``docker stop`` send stops the run at a clean point
+    with a checkpoint, ready to resume, also when it reaches the game worker processes too (sent
+    to the process group, as a scheduler's time limit is). (SIGHUP does the same:
+    tests/test_sweep_signals.py.)"""
+    out = tmp_path / "stopped"
+    process = start_run(out, "episodes=50", "collector.processes=2")
+    try:
+        wait_for_checkpoint(out, 1, process)
+        os.killpg(process.pid, signal.SIGTERM)
+        _, stderr = process.communicate(timeout=120)
+    finally:
+        process.kill()
+    assert process.returncode == 130, stderr[-3000:]
+    assert "interrupt received (SIGTERM)" in stderr and "Traceback" not in stderr
+    assert f"continue with: python -m amtc.train --resume {out}" in stderr
+    run = RunDir.open(out)  # the lock went with the process
+    try:
+        assert not load_checkpoint(run).finished
+    finally:
+        run.close()
+
+
+@pytest.fixture(scope="module")
+def budget_run(tmp_path_factory):
+    """A run that ends on its env-step budget, as a sweep's does, in a batch that ends no
+    episode: 576 env steps, the last episode ended at 512."""
+    out = tmp_path_factory.mktemp("runs") / "budget"
+    _, finished = train(load_config("smoke", ["episodes=540", "env_steps=540"]), out)
+    assert finished
+    return out
+
+
+def test_a_run_ending_on_its_env_step_budget_has_one_row_per_episode(budget_run):
+    """The final evaluation, at the episode of the one before, replaces that row."""
+    table = rows(budget_run)
+    episodes = [row["episode"] for row in table]
+    assert len(set(episodes)) == len(episodes) >= 2, episodes
+    assert int(table[-1]["env_steps"]) >= 540
+
+
+def test_lost_metrics_rows_are_written_back_from_the_checkpoint(budget_run, short_run, uninterrupted,
+                                                                 tmp_path, capsys):
+    """A finished run whose metrics.csv lost its last rows, and a run whose file lost rows before
+    its checkpoint then resumed and extended: each gets back the rows its checkpoint holds."""
+    finished = Path(shutil.copytree(budget_run, tmp_path / "finished"))
+    whole = (finished / "metrics.csv").read_bytes()
+    (finished / "metrics.csv").write_bytes(b"".join(whole.splitlines(keepends=True)[:2]))
+    assert main(["--resume", str(finished)]) == 0
+    assert "lacked the rows of episode(s) 2: written back from checkpoint" in capsys.readouterr().err
+    assert (finished / "metrics.csv").read_bytes() == whole
+
+    extended = Path(shutil.copytree(short_run, tmp_path / "extended"))
+    (extended / "metrics.csv").unlink()
+    assert main(["--resume", str(extended), "episodes=2"]) == 0
+    assert "lacked the rows of episode(s) 1: written back" in capsys.readouterr().err
+    table = rows(extended)
+    assert len(table) >= 2 and table == uninterrupted[: len(table)]
+
+
+@pytest.mark.parametrize("content", [b"\x89PNG\r\n\x1a\n\x00\xff\xfe", b"episode,env_steps\n1,2\n3,4,5\n"])
+def test_a_garbage_metrics_file_is_a_clean_error_on_resume(short_copy, capsys, content):
+    (short_copy / "metrics.csv").write_bytes(content)
+    before = folder_bytes(short_copy)
+    assert main(["--resume", str(short_copy)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"error: {short_copy / 'metrics.csv'}") and error.count("\n") == 1, error
+    assert folder_bytes(short_copy) == before

@@ -15,7 +15,7 @@ import torch
 import amtc.experiment.files as files_module
 import amtc.experiment.run_dir as run_dir_module
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import (METRIC_COLUMNS, MetricsWriter, RunDir, RunExistsError, RunLock,
+from amtc.experiment.run_dir import (METRIC_COLUMNS, TIME_COLUMNS, MetricsWriter, RunDir, RunExistsError, RunLock,
                                      RunLockedError, metric_columns)
 from amtc.experiment.files import (ChecksumError, WriteError, atomic_torch_save, atomic_torch_save_checksummed,
                                    atomic_write_bytes, verify_checksum)
@@ -103,6 +103,19 @@ def test_metrics_rows_read_back_and_header_is_written_once(tmp_path):
     text = run.metrics_path.read_text()
     assert text.count("episode,") == 1 and text.startswith(",".join(columns) + "\n")
     assert reopened.metrics.last_episode() == 20
+
+
+def test_a_table_from_before_the_time_split_is_widened_and_resumes(tmp_path):
+    columns = metric_columns(1)
+    old = [c for c in columns if c not in TIME_COLUMNS or c == "wall_time"]
+    path = tmp_path / "metrics.csv"
+    path.write_text(",".join(old) + "\n" + ",".join("40" if c == "episode" else "1.5" for c in old) + "\n")
+    writer = MetricsWriter(path, columns)
+    writer.append(_row(columns, 80, 0.5))
+    rows = writer.rows()
+    assert [r["episode"] for r in rows] == [40, 80]
+    assert rows[0]["update_time"] is None and rows[0]["wall_time"] == 1.5
+    assert path.read_text().startswith(",".join(columns) + "\n")
 
 
 def test_metrics_rows_must_have_exactly_the_columns(tmp_path):

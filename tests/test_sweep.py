@@ -1,19 +1,28 @@
-"""The sweep: its plan, finished-run detection, skipping and restarting, with a fake runner
-(no training runs here)."""
+"""The sweep: its plan, finished-run detection, skipping and restarting, its lock, its errors,
+with a fake runner (no training runs here; tests/test_sweep_signals.py runs real ones)."""
 
 import csv
+import errno
 import importlib.util
 import json
+import os
+import subprocess
+import sys
 import threading
+from pathlib import Path
 
 import pytest
 
+import benchmarks.sweep as sweep_module
 from amtc.experiment.config import load_config, save_config
-from amtc.experiment.run_dir import metric_columns
+from amtc.experiment.files import write_error
+from amtc.experiment.run_dir import RunLock, metric_columns
 from benchmarks.sweep import (
+    SWEEP_LOCK,
     Job,
     RunReport,
     SweepError,
+    _run_locally,
     can_resume,
     final_table,
     main,
@@ -26,6 +35,7 @@ from benchmarks.sweep import (
 
 COMMON = ("game.teacher_steps=20", "game.student_steps=20", "network.preset=light")
 BUDGET = 1000
+REPO = Path(__file__).resolve().parent.parent
 
 
 def write_run(job: Job, steps: list[int], config_overrides=None) -> None:
@@ -211,9 +221,172 @@ NEEDS_RAY = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="
     (["--address", "auto"], "--address is for --backend ray"),
     pytest.param(["--backend", "ray", "--retries", "-1"], "--retries must be >= 0", marks=NEEDS_RAY),
     pytest.param(["--backend", "ray", "--cpus-per-run", "0"], "--cpus-per-run must be positive", marks=NEEDS_RAY),
+    pytest.param(["--backend", "ray", "--gpus-per-run", "-1"], "--gpus-per-run must be >= 0", marks=NEEDS_RAY),
 ])
 def test_bad_backend_options_are_refused_before_anything_is_written(tmp_path, capsys, extra, message):
     out = tmp_path / "sweep"
     assert main(["--out", str(out), "--presets", "smoke", "--seeds", "0", *extra]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+# The sweep folder and its runs: one driver, no run removed from under its trainer ---------------
+
+
+def _finished_sweep(tmp_path):
+    """A sweep folder of two smoke runs that reached the budget, and the command that ran it."""
+    out = tmp_path / "sweep"
+    for job in plan(out, ["smoke"], [0, 1], [], BUDGET):
+        write_run(job, [BUDGET])
+    return out, ["--out", str(out), "--presets", "smoke", "--seeds", "0-1", "--scale", "paper",
+                 "--env-steps", str(BUDGET), "--jobs", "1"]
+
+
+def test_a_second_driver_on_a_sweep_folder_is_refused_naming_the_first_ones_pid(tmp_path, capsys):
+    out, argv = _finished_sweep(tmp_path)
+    out.mkdir(exist_ok=True)
+    first = RunLock(out, SWEEP_LOCK)
+    try:
+        assert main(argv) == 2
+    finally:
+        first.release()
+    error = capsys.readouterr().err
+    assert error == (f"error: {out} is in use by another sweep driver (pid {os.getpid()}); wait for it to "
+                     f"end, or stop it (kill {os.getpid()}: its runs save a checkpoint), then run this "
+                     f"command again\n")
+    assert not (out / "sweep.json").exists()
+    assert main(argv) == 0 and (out / "sweep.json").is_file()
+
+
+def test_a_run_folder_is_never_removed_while_another_process_holds_its_lock(jobs, capsys):
+    """An unfinished run without a checkpoint is started over, but not while a trainer (one the
+    sweep did not start: by hand, or outliving an earlier driver) writes it."""
+    busy = jobs[0]
+    write_run(busy, [400])
+    holder = RunLock(busy.path)
+    try:
+        with pytest.raises(SweepError, match=f"in use by another training process \\(pid {os.getpid()}\\)"):
+            run_sweep([busy], FakeRunner(), workers=1)
+        out = busy.path.parent.parent
+        assert main(["--out", str(out), "--presets", busy.preset, "--seeds", "0", "--scale", "paper",
+                     "--env-steps", str(BUDGET), *sum((["--override", o] for o in COMMON), [])]) == 2
+        assert f"{busy.path} is in use by another training process" in capsys.readouterr().err
+        assert (busy.path / "metrics.csv").is_file() and not (out / "sweep.json").exists()
+    finally:
+        holder.release()
+    run_sweep([busy], FakeRunner(), workers=1)
+    assert run_state(busy) == "finished" and (busy.path / "run.lock").is_file()
+
+
+def test_a_run_short_of_its_newest_checkpoint_or_its_budget_is_never_done(jobs):
+    """Rows lost from a finished run's metrics.csv make it unfinished (it resumes, and the trainer
+    writes them back); a trainer that exits 0 short of the budget is a failed run."""
+    cut = jobs[0]
+    write_run(cut, [400, BUDGET])
+    (cut.path / "checkpoints").mkdir()
+    (cut.path / "checkpoints" / "episode_00000030.pt").write_bytes(b"x")
+    assert run_state(cut) == "unfinished"
+
+    def exits_0_short(job, command):
+        write_run(job, [400])
+        return 0
+
+    result = run_sweep([jobs[1]], exits_0_short, workers=1)
+    assert not result.succeeded and [code for _, code in result.failed] == [0]
+    assert result.errors[jobs[1]].startswith("exit 0 short of the budget: metrics.csv ends at episode 10, 400 env steps")
+
+
+def test_the_local_backend_reports_the_trainers_error_line(jobs, capsys):
+    def fails(job, command):
+        job.log.parent.mkdir(parents=True, exist_ok=True)
+        job.log.write_text("# command\nINFO something\nerror: the disk is full\n")
+        return 2
+
+    reports = _run_locally(jobs[:1], 1, False, runner=fails)
+    assert reports[0].error == "exit 2: error: the disk is full"
+    assert "FAILED  1-teacher seed 0: exit 2: error: the disk is full" in capsys.readouterr().out
+    assert "exit 2: error: the disk is full" in final_table(reports)
+
+
+# Bad input: one line, exit 2, nothing written ------------------------------------------------------
+
+
+@pytest.mark.parametrize("content", [b'{"env_steps": 10', b"[1, 2]", b"\x89\xfe\x00garbage", b'{"commands": 3}'])
+def test_a_damaged_sweep_json_is_a_clean_error_naming_it(tmp_path, capsys, content):
+    out, argv = _finished_sweep(tmp_path)
+    (out / "sweep.json").write_bytes(content)
+    for extra in ([], ["--dry-run"]):
+        assert main([*argv, *extra]) == 2
+        error = capsys.readouterr().err
+        assert error.startswith(f"error: {out / 'sweep.json'} is not") and error.count("\n") == 1, error
+    assert (out / "sweep.json").read_bytes() == content and not (out / "sweep.lock").exists()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--jobs", "0"], "--jobs must be >= 1, got 0"),
+    (["--jobs", "-2"], "--jobs must be >= 1, got -2"),
+    (["--out", "{file}"], "--out {file} is a file, not a folder"),
+    (["--out", "{file}/sweep"], "cannot write {file}/sweep: Not a directory"),
+])
+def test_bad_options_and_outs_are_refused_before_anything_is_written(tmp_path, capsys, extra, message):
+    file = tmp_path / "afile"
+    file.write_text("mine")
+    out = tmp_path / "sweep"
+    argv = ["--out", str(out), "--presets", "smoke", "--seeds", "0", "--env-steps", str(BUDGET)]
+    assert main([*argv, *(e.format(file=file) for e in extra)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"error: {message.format(file=file)}") and error.count("\n") == 1, error
+    assert not out.exists() and file.read_text() == "mine"
+
+
+def test_a_full_disk_is_a_clean_error(tmp_path, capsys, monkeypatch):
+    out, argv = _finished_sweep(tmp_path)
+
+    def full_disk(path, data):
+        raise write_error(Path(path), OSError(errno.ENOSPC, os.strerror(errno.ENOSPC)))
+
+    monkeypatch.setattr(sweep_module, "atomic_write_bytes", full_disk)
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"error: cannot write {out / 'sweep.json'}: No space left on device\n"
+
+
+@pytest.mark.parametrize("content, message", [(b"\x89PNG\xff\xfe", "is not a text (UTF-8) metrics table"),
+                                              (b"episode,env_steps\n1,2\n3,4,5\n", ", line 3: 3 cells, expected 2")])
+def test_a_garbage_metrics_file_is_named(tmp_path, capsys, content, message):
+    out, argv = _finished_sweep(tmp_path)
+    metrics = out / "smoke" / "seed1" / "metrics.csv"
+    metrics.write_bytes(content)
+    assert main(argv) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"error: {metrics}") and message in error and error.count("\n") == 1, error
+    assert not (out / "sweep.json").exists()
+
+
+def test_dry_run_compares_the_budget_with_the_one_sweep_json_recorded(tmp_path, capsys):
+    out, argv = _finished_sweep(tmp_path)
+    assert main(argv) == 0
+    capsys.readouterr()
+    other = [*argv[:-4], "--env-steps", str(2 * BUDGET), "--dry-run"]
+    assert main(other) == 2
+    assert f"was run with env_steps={BUDGET}, this command has {2 * BUDGET}" in capsys.readouterr().err
+
+
+def test_override_takes_several_key_values_and_may_be_repeated(tmp_path, capsys):
+    argv = ["--out", str(tmp_path / "sweep"), "--presets", "smoke", "--seeds", "0", "--scale", "paper",
+            "--override", "td3.lr=0.001", "td3.tau=0.01", "--jobs", "1", "--override", "bc.weight=0.5", "--dry-run"]
+    assert main(argv) == 0
+    line, = capsys.readouterr().out.splitlines()
+    assert "td3.lr=0.001 td3.tau=0.01 bc.weight=0.5 seed=0" in line
+
+
+def test_ray_option_errors_are_clean_under_python_m(tmp_path):
+    """Run as ``python -m benchmarks.sweep`` (its module is then ``__main__``), the Ray backend's
+    errors are still the driver's ``SweepError``: one line, exit 2."""
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep"
+    result = subprocess.run([sys.executable, "-m", "benchmarks.sweep", "--out", str(out), "--presets", "smoke",
+                             "--seeds", "0", "--backend", "ray", "--retries", "-1"],
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr[-3000:]
+    assert result.stderr.splitlines()[-1] == "error: --retries must be >= 0, got -1"
+    assert "Traceback" not in result.stderr and not out.exists()

@@ -1,5 +1,6 @@
 """The sweep on a local Ray instance: real smoke runs as Ray tasks, a run's trainer and another
-run's Ray worker killed mid-run and retried from their checkpoints, a run that always fails."""
+run's Ray worker killed mid-run and retried from their checkpoints (their logs free of the
+resource tracker's warning), a run that always fails."""
 
 import contextlib
 import csv
@@ -17,14 +18,14 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from amtc.experiment.run_dir import LOCK_FILE, metric_columns  # noqa: E402
+from amtc.experiment.run_dir import LOCK_FILE, TIME_COLUMNS, metric_columns  # noqa: E402
 from benchmarks.ray_backend import RayOptions, placement_warnings, run_sweep_ray  # noqa: E402
 from benchmarks.sweep import main, plan, run_state  # noqa: E402
 
 BUDGET = 900
 """Four smoke episodes, a checkpoint after each: room to kill a run between its first and last."""
 SEEDS = (0, 1)
-DETERMINISTIC = [c for c in metric_columns(1) if c != "wall_time"]
+DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -104,6 +105,8 @@ def test_killed_runs_are_retried_from_their_checkpoints_and_give_the_uninterrupt
     for job in jobs:
         assert rows(job.path) == reference[job.seed]
         assert run_state(job) == "finished"
+        # The killed trainers' semaphores are removed by multiprocessing's tracker, silently.
+        assert "leaked semaphore" not in job.log.read_text()
 
 
 def test_a_run_that_always_fails_is_reported_and_the_other_one_finishes(tmp_path):

@@ -8,11 +8,11 @@ import torch
 
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import metric_columns
+from amtc.experiment.run_dir import TIME_COLUMNS, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
-DETERMINISTIC = [c for c in metric_columns(1) if c != "wall_time"]
+DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
 
 
 def read_rows(path):
@@ -46,12 +46,28 @@ def test_smoke_preset_trains_end_to_end_through_the_cli(smoke_run):
     assert list((smoke_run / "tensorboard").rglob("events.*"))
 
 
-def test_same_seed_same_metrics(smoke_run, tmp_path):
-    again, finished = train(load_config("smoke"), tmp_path / "again")
+def test_same_seed_same_metrics(smoke_run, tmp_path, caplog):
+    with caplog.at_level("INFO", logger="amtc.train"):
+        again, finished = train(load_config("smoke"), tmp_path / "again")
     assert finished
     first = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(smoke_run)]
     second = [{k: row[k] for k in DETERMINISTIC} for row in read_rows(again)]
     assert first == second
+    split = [record.getMessage() for record in caplog.records if record.getMessage().startswith("time ")]
+    assert len(split) == 1 and all(f"{phase} " in split[0] for phase in ("collect", "store", "update", "eval"))
+
+
+def test_rows_record_where_the_time_went(smoke_run):
+    rows = read_rows(smoke_run)
+    phases = [column for column in TIME_COLUMNS if column != "wall_time"]
+    previous = dict.fromkeys(phases, 0.0)
+    for row in rows:
+        times = {phase: float(row[phase]) for phase in phases}
+        assert all(times[phase] >= previous[phase] for phase in phases), "the time columns are cumulative"
+        assert sum(times.values()) <= float(row["wall_time"]) + 1e-3
+        previous = times
+    assert float(rows[-1]["collect_time"]) > 0 and float(rows[-1]["update_time"]) > 0
+    assert float(rows[-1]["eval_time"]) > 0
 
 
 def test_existing_run_is_not_overwritten(smoke_run, capsys):
@@ -148,3 +164,11 @@ def test_help_lists_every_config_key(capsys):
         for key in values if isinstance(values, dict) else [None]:
             name = section if key is None else f"{section}.{key}"
             assert f"  {name}=" in text, name
+
+
+def test_overrides_may_come_before_between_and_after_the_options(tmp_path, capsys):
+    """``--config smoke episodes=3 --out DIR seed=1``: every override is read, wherever it is."""
+    out = tmp_path / "x"
+    assert main(["--config", "smoke", "episodes=3", "--out", str(out), "td3.batchsize=3"]) == 2
+    assert "batchsize" in capsys.readouterr().err
+    assert not out.exists()

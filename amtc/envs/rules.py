@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+import numpy as np
+
 TEACHER_PHASE = 0
 """A trial's first phase: the acting teacher drives to set the goal."""
 
@@ -39,6 +41,26 @@ def reached(position: Sequence[float], goal: Sequence[float], success_radius: fl
     """(success, distance): whether ``position`` is within ``success_radius`` of ``goal``."""
     distance = distance_to_goal(position, goal)
     return distance <= success_radius, distance
+
+
+def reached_all(positions: np.ndarray, goals: np.ndarray, success_radius: float) -> np.ndarray:
+    """:func:`reached`'s success for many (position, goal) pairs at once: arrays [..., >= 2]
+    (x, y first) that broadcast, to a bool array of their broadcast shape.
+
+    NumPy's hypot may differ from ``math.hypot`` in the last bit, so pairs whose distance lies
+    within 1e-9 m of the radius are decided by :func:`reached` itself: the result is the same
+    as calling it pair by pair, at a small fraction of the cost.
+    """
+    positions, goals = np.asarray(positions, dtype=np.float64), np.asarray(goals, dtype=np.float64)
+    distance = np.hypot(positions[..., 0] - goals[..., 0], positions[..., 1] - goals[..., 1])
+    success = distance <= success_radius
+    close = np.abs(distance - success_radius) <= 1e-9
+    if close.any():
+        positions, goals = np.broadcast_to(positions, (*success.shape, positions.shape[-1])), \
+            np.broadcast_to(goals, (*success.shape, goals.shape[-1]))
+        for at in zip(*np.nonzero(close)):
+            success[at] = reached(positions[at], goals[at], success_radius)[0]
+    return success
 
 
 def has_teachers(curriculum: str) -> bool:

@@ -17,7 +17,7 @@ from amtc.envs.layouts import RandomLayout
 from amtc.envs.observations import student_space, teacher_space
 from amtc.envs.rules import has_teachers, teachers_learn
 from amtc.experiment.config import Config, ConfigError, NetworkSection
-from amtc.experiment.evaluation import EvalResult, evaluate_student, make_eval_cases
+from amtc.experiment.evaluation import EvalEnvPool, EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.n_step import NStep
@@ -100,8 +100,8 @@ def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) ->
     policies = {}
     for k in range(config.game.n_teachers):
         group = teacher_group(k)
-        policies[group] = agents[group].exploration_policy if explore and group in agents else uniform
-    policies[STUDENT_GROUP] = agents[STUDENT_GROUP].exploration_policy if explore else uniform
+        policies[group] = agents[group].collection_policy if explore and group in agents else uniform
+    policies[STUDENT_GROUP] = agents[STUDENT_GROUP].collection_policy if explore else uniform
     return policies
 
 
@@ -198,12 +198,18 @@ def make_eval_sets(config: Config) -> dict:
     return sets
 
 
-def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None) -> dict[str, EvalResult]:
+def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None,
+             pool: EvalEnvPool | None = None) -> dict[str, EvalResult]:
     """The student ``actor`` (no exploration noise) on each set, as the run configures;
-    ``max_steps`` replaces ``eval.max_steps``."""
+    ``max_steps`` replaces ``eval.max_steps``; ``pool`` (:func:`make_eval_pool`) lends the envs."""
     return {
         name: evaluate_student(actor, cases, max_steps=config.eval.max_steps if max_steps is None else max_steps,
                                success_radius=config.game.success_radius,
-                               num_envs=config.collector.num_envs, device=device)
+                               num_envs=config.collector.num_envs, device=device, pool=pool)
         for name, cases in eval_sets.items()
     }
+
+
+def make_eval_pool(config: Config) -> EvalEnvPool:
+    """The envs a run's evaluations share (``close`` it when the run ends)."""
+    return EvalEnvPool(config.collector.num_envs, config.eval.max_steps, config.game.success_radius)

@@ -4,6 +4,9 @@ Each ``episode_N.pt`` has its SHA-256 in ``episode_N.pt.sha256`` (``sha256sum -c
 written before the checkpoint appears. Loading verifies it before anything is unpickled, so a
 damaged file (flipped bits, a torn copy) never reaches torch or PyBullet: the newest intact
 checkpoint is used instead, with a warning naming the bad one.
+
+A checkpoint also keeps the metrics rows written up to it, so that a resumed run's
+``metrics.csv`` always reaches its checkpoint: rows the file has lost are written back.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from amtc.rollout.policy import CurriculumPolicy
 logger = logging.getLogger(__name__)
 
 CHECKPOINT_FORMAT = 3
-"""3: checksummed, and records whether the run finished."""
+"""3: checksummed, and records whether the run finished (and, since it was added, the metrics
+rows; a checkpoint without them loads as before)."""
 CHECKPOINTS_KEPT = 2
 SET_ASIDE_SUFFIX = ".corrupt"
 
@@ -72,6 +76,7 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
         "assembler": assembler.state_dict(),
         "exploration_memory": policy.memory_state_dict(),
         "torch_rng": torch.get_rng_state(),
+        "metrics": run.metrics.saved(),
     }, path)
     prune_checkpoints(run)
     return path
@@ -101,6 +106,10 @@ def load_checkpoint(run: RunDir, map_location: Any = "cpu") -> LoadedCheckpoint:
     A checkpoint that fails its checksum or does not load is skipped with a warning naming it,
     and the one before it is tried. Raises :class:`NoCheckpointError` when there is none and
     :class:`CheckpointError` when none is intact.
+
+    A run opened for writing (a resume) gets back, in its ``metrics.csv``, the rows the
+    checkpoint holds and the file lacks, with a warning naming their episodes: otherwise they
+    would never be written again, and the run would look finished short of its budget.
     """
     files = run.checkpoint_files()
     if not files:
@@ -120,8 +129,22 @@ def load_checkpoint(run: RunDir, map_location: Any = "cpu") -> LoadedCheckpoint:
             continue
         if rejected:
             logger.warning("using the newest intact checkpoint, %s", path)
-        return LoadedCheckpoint(episode, path, data, rejected)
+        loaded = LoadedCheckpoint(episode, path, data, rejected)
+        if run.metrics is not None:
+            restore_metrics(run, loaded)
+        return loaded
     raise CheckpointError(f"no intact checkpoint in {run.checkpoints}: " + "; ".join(reasons))
+
+
+def restore_metrics(run: RunDir, checkpoint: LoadedCheckpoint) -> None:
+    """Write back the metrics rows ``checkpoint`` holds that ``run``'s metrics.csv lacks."""
+    saved = checkpoint.data.get("metrics")
+    if saved is None:
+        return
+    lost = run.metrics.restore(saved)
+    if lost:
+        logger.warning("%s lacked the rows of episode(s) %s: written back from checkpoint %s",
+                       run.metrics_path, ", ".join(map(str, lost)), checkpoint.path.name)
 
 
 def set_aside(paths: Sequence[Path]) -> None:

@@ -1,6 +1,7 @@
 """The command lines: ``python -m amtc.train`` and ``python -m amtc.evaluate``.
 
 ``python -m amtc.train [--config PRESET_OR_PATH] [key=value ...] [--out DIR] [--resume RUN_DIR]``
+(the ``key=value`` overrides may come before, between or after the options)
 
 ``python -m amtc.evaluate RUN_DIR [--gif PATH.gif] [--layout FILE.yaml ...]`` builds the student
 from the run's saved config and torch thread count, loads the newest checkpoint, and prints a
@@ -62,8 +63,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", default=None, help="run folder (default: runs/<preset>-seed<seed>)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR",
                         help="continue a stopped run from its newest checkpoint")
-    parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides")
-    return parser.parse_args(argv)
+    parser.add_argument("overrides", nargs="*", metavar="key=value",
+                        help="config overrides, before or after the options")
+    return parser.parse_intermixed_args(argv)
 
 
 class _TqdmHandler(logging.Handler):
@@ -276,7 +278,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
     """``python -m amtc.evaluate``: exit 0, or 2 on a user error (run folder, checkpoint, layout
     file, GIF path) with ``error: ...``; it reads the run folder and writes nothing in it."""
     parser = _evaluate_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)
     import torch
 
     from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_eval_sets

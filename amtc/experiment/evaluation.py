@@ -233,6 +233,34 @@ def _actions(
     return action.detach().to("cpu", torch.float64).numpy()
 
 
+class EvalEnvPool:
+    """The envs of evaluation, kept from one evaluation to the next (``close`` when done).
+
+    Every attempt starts from a reset to its case, so which env runs it does not change its
+    result; building the PyBullet worlds anew took 0.4 s of each evaluation of 8 envs.
+    """
+
+    def __init__(self, num_envs: int, max_steps: int, success_radius: float):
+        self.max_steps, self.success_radius = max_steps, success_radius
+        self.envs = [_make_env(max_steps, success_radius) for _ in range(num_envs)]
+
+    def take(self, count: int, max_steps: int, success_radius: float) -> list[GoalReachingEnv]:
+        if (max_steps, success_radius) != (self.max_steps, self.success_radius) or count > len(self.envs):
+            raise ValueError(f"this pool holds {len(self.envs)} envs of {self.max_steps} steps and radius "
+                             f"{self.success_radius}, asked for {count} of {max_steps} and {success_radius}")
+        return self.envs[:count]
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+        self.envs = []
+
+
+def _make_env(max_steps: int, success_radius: float, render: bool = False) -> GoalReachingEnv:
+    return GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius,
+                           spawn_margin=_WORLD_SPAWN_MARGIN, render_mode="rgb_array" if render else None)
+
+
 def _run(
     policy: Policy,
     cases: Sequence[EvalCase],
@@ -241,8 +269,10 @@ def _run(
     num_envs: int,
     device: torch.device,
     observer: StepObserver | None = None,
+    pool: EvalEnvPool | None = None,
 ) -> EvalResult:
-    """Attempt every case once, ``num_envs`` envs in lock-step, one policy call a step."""
+    """Attempt every case once, ``num_envs`` envs in lock-step, one policy call a step (the envs
+    from ``pool`` when given, else built for this call)."""
     count = len(cases)
     success = np.zeros(count, dtype=bool)
     distance = np.zeros(count, dtype=np.float64)
@@ -262,13 +292,13 @@ def _run(
         if observer is not None:
             observer(envs[slot], number, None)
 
+    pooled = pool is not None and observer is None
     try:
+        if pooled:
+            envs.extend(pool.take(min(num_envs, count), max_steps, success_radius))
         for slot in range(min(num_envs, count)):
-            envs.append(GoalReachingEnv(
-                layout="empty", max_steps=max_steps, success_radius=success_radius,
-                spawn_margin=_WORLD_SPAWN_MARGIN,
-                render_mode="rgb_array" if observer is not None else None,
-            ))
+            if not pooled:
+                envs.append(_make_env(max_steps, success_radius, render=observer is not None))
             running.append(None)
             observations.append(None)
             start(slot)
@@ -288,8 +318,9 @@ def _run(
                     if pending:
                         start(slot)
     finally:
-        for env in envs:
-            env.close()
+        if not pooled:
+            for env in envs:
+                env.close()
     return EvalResult(
         success_rate=float(success.mean()),
         final_distance=float(distance.mean()),
@@ -309,16 +340,18 @@ def evaluate_student(
     success_radius: float = 1.0,
     num_envs: int = 8,
     device: str | torch.device = "cpu",
+    pool: EvalEnvPool | None = None,
 ) -> EvalResult:
     """Attempt every case once with a deterministic ``policy`` and summarise per attempt.
 
     ``policy`` takes a TensorDict of batch [B] with ``state`` float32 (B, 9) and ``occupancy``
     uint8 (B, 3, 75, 75) on ``device`` and returns a TensorDict with ``action`` (B, 2)
     [throttle, steer]; it is called under ``torch.no_grad()``, once per lock-step of up to
-    ``num_envs`` attempts.
+    ``num_envs`` attempts. ``pool`` (:class:`EvalEnvPool`) lends the envs, for a caller that
+    evaluates again and again.
     """
     _check_run_arguments(cases, max_steps, success_radius, num_envs)
-    result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device))
+    result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device), pool=pool)
     logger.debug(
         "evaluated %d attempts: success rate %.3f, final distance %.2f m, steps to goal %.1f",
         result.n_attempts, result.success_rate, result.final_distance, result.steps_to_goal,

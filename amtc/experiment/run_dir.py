@@ -4,7 +4,7 @@ Layout of a run folder::
 
     config.yaml      the resolved config (written atomically at creation; on resume only the
                      ``episodes`` extension may change it)
-    metrics.csv      one row per evaluation, fixed columns (see ``metric_columns``)
+    metrics.csv      one row per evaluated episode, fixed columns (see ``metric_columns``)
     checkpoints/     episode_00000010.pt, ... each with its SHA-256 in episode_00000010.pt.sha256
     tensorboard/     event files
     run.lock         locked (``flock``) by the one process writing the run; holds its pid
@@ -59,10 +59,23 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "loss_bc",
     "loss_teacher_actor",
     "loss_teacher_critic",
+    "collect_time",
+    "store_time",
+    "update_time",
+    "eval_time",
+    "checkpoint_time",
 )
 """Columns of every run's metrics table; ``metric_columns`` adds one per teacher.
 ``teacher_reward_last100`` is the mean over teachers; ``goal_distance`` the mean distance of the
-goals from the start."""
+goals from the start. ``collect_time``, ``store_time``, ``update_time``, ``eval_time`` and ``checkpoint_time`` are
+the run's seconds so far in each part of the loop (:data:`amtc.experiment.train_state.PHASES`);
+``wall_time`` is their sum and the rest (storing trials, logging)."""
+
+TIME_COLUMNS = ("wall_time", "collect_time", "store_time", "update_time", "eval_time", "checkpoint_time")
+"""The columns that measure time: the only ones two runs of one seed may differ in."""
+
+_SPLIT_COLUMNS = TIME_COLUMNS[1:]
+"""The time columns added after the first runs; a metrics table without them is widened."""
 
 _CHECKPOINT_NAME = re.compile(r"^episode_(\d+)\.pt$")
 _CHECKPOINT_FILE = re.compile(r"^episode_\d+\.pt(\.sha256)?$")
@@ -100,12 +113,24 @@ def _parse(text: str) -> int | float | None:
         return float(text)
 
 
+class MetricsError(UserError, ValueError):
+    """``metrics.csv`` is not a table this run wrote (not text, torn cells, other columns)."""
+
+
+_MOVE_AWAY = "move it away: a resumed run writes back the rows its checkpoint holds"
+
+
 class MetricsWriter:
-    """Append-only CSV of evaluation rows with a fixed column list.
+    """CSV of evaluation rows with a fixed column list, one row per episode.
 
     The header is written once, when the file is new; reopening checks it. Each ``append``
     writes one whole row, flushed and fsync'd, so a crash loses at most the row being written
-    (a torn last line is ignored on reading and dropped by ``truncate_after``).
+    (a torn last line is ignored on reading and dropped by ``truncate_after``). A row for the
+    episode of the last row replaces it (atomically): a run that reaches its env-step budget in
+    a batch that ended no episode evaluates again, at the same episode.
+
+    The writer keeps a copy of the rows it has written, for the checkpoints (``saved``): rows
+    the file later loses (a copy cut short, an edit) are written back on resume (``restore``).
     """
 
     def __init__(self, path: str | Path, columns: Sequence[str]):
@@ -113,12 +138,18 @@ class MetricsWriter:
         self.columns = list(columns)
         if len(set(self.columns)) != len(self.columns) or "episode" not in self.columns:
             raise ValueError(f"metrics columns must be unique and include 'episode', got {self.columns}")
+        self._at = self.columns.index("episode")
+        self._rows: list[list[str]] = []
         if self.path.is_file() and self.path.stat().st_size > 0:
-            header = self._read_lines()[0]
+            header, *self._rows = self._read_lines()
+            if header != self.columns and header == [c for c in self.columns if c not in _SPLIT_COLUMNS]:
+                # A run from before the time split: its rows get empty cells in the new columns.
+                self._write([[dict(zip(header, line)).get(c, "") for c in self.columns] for line in self._rows])
+                header = self.columns
             if header != self.columns:
                 missing = [c for c in self.columns if c not in header]
                 extra = [c for c in header if c not in self.columns]
-                raise ValueError(
+                raise MetricsError(
                     f"{self.path} has other columns than this run expects: "
                     f"missing {missing}, unexpected {extra}"
                 )
@@ -133,32 +164,74 @@ class MetricsWriter:
         return out.getvalue().encode("utf-8")
 
     def _read_lines(self) -> list[list[str]]:
-        """Header and complete rows as strings; a torn (unterminated) last line is skipped."""
-        text = self.path.read_text(encoding="utf-8")
+        """Header and complete rows as strings; a torn (unterminated) last line is skipped.
+        A file that is not such a table raises :class:`MetricsError` naming it."""
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as error:
+            raise MetricsError(f"{self.path} is not a text (UTF-8) metrics table ({error}); {_MOVE_AWAY}") from None
         if text and not text.endswith("\n"):
             logger.warning("%s: ignoring a torn last line %r", self.path, text[text.rfind("\n") + 1 :])
             text = text[: text.rfind("\n") + 1]
         lines = list(csv.reader(io.StringIO(text)))
         if not lines:
-            raise ValueError(f"{self.path} has no header line")
+            raise MetricsError(f"{self.path} has no header line; {_MOVE_AWAY}")
+        header = lines[0]
+        at = header.index("episode") if "episode" in header else None
         for number, line in enumerate(lines[1:], start=2):
-            if len(line) != len(lines[0]):
-                raise ValueError(f"{self.path}, line {number}: {len(line)} cells, expected {len(lines[0])}")
+            if len(line) != len(header):
+                raise MetricsError(f"{self.path}, line {number}: {len(line)} cells, expected "
+                                   f"{len(header)}; {_MOVE_AWAY}")
+            try:
+                cells = [_parse(cell) for cell in line]
+            except ValueError:
+                raise MetricsError(f"{self.path}, line {number}: a cell is not a number; {_MOVE_AWAY}") from None
+            if at is not None and not isinstance(cells[at], int):
+                raise MetricsError(f"{self.path}, line {number}: the episode is not an integer; {_MOVE_AWAY}")
         return lines
 
+    def _episode(self, cells: Sequence[str]) -> int:
+        return int(cells[self._at])
+
+    def _write(self, rows: list[list[str]]) -> None:
+        """Replace the file by the header and ``rows``, atomically."""
+        atomic_write_bytes(self.path, self._format([self.columns, *rows]))
+        self._rows = rows
+
     def append(self, row: Mapping[str, Any]) -> None:
-        """Write one row: exactly the columns as keys; a None value leaves the cell empty."""
+        """Write one row: exactly the columns as keys; a None value leaves the cell empty. A row
+        for the episode of the last row replaces that row."""
         unknown = [k for k in row if k not in self.columns]
         missing = [c for c in self.columns if c not in row]
         if unknown or missing:
             raise ValueError(f"metrics row for {self.path}: unknown keys {unknown}, missing keys {missing}")
         if isinstance(row["episode"], bool) or not isinstance(row["episode"], int):
             raise ValueError(f"metrics row for {self.path}: episode must be an integer, got {row['episode']!r}")
-        data = self._format([[_cell(c, row[c]) for c in self.columns]])
+        cells = [_cell(c, row[c]) for c in self.columns]
+        if self._rows and self._episode(self._rows[-1]) == row["episode"]:
+            self._write([*self._rows[:-1], cells])
+            return
         with open(self.path, "ab") as f:
-            f.write(data)
+            f.write(self._format([cells]))
             f.flush()
             os.fsync(f.fileno())
+        self._rows.append(cells)
+
+    def saved(self) -> dict[str, list]:
+        """The columns and the rows written so far, as strings: what a checkpoint keeps."""
+        return {"columns": list(self.columns), "rows": [list(cells) for cells in self._rows]}
+
+    def restore(self, saved: Mapping[str, list]) -> list[int]:
+        """Write back the rows of ``saved`` (a checkpoint's copy) whose episodes the file lacks,
+        in episode order, atomically; returns their episodes. The file's own rows are kept."""
+        if list(saved["columns"]) != self.columns:
+            logger.warning("%s: the checkpoint's copy of the rows has other columns; not compared", self.path)
+            return []
+        present = {self._episode(cells) for cells in self._rows}
+        lost = [list(cells) for cells in saved["rows"] if self._episode(cells) not in present]
+        if lost:
+            self._write(sorted([*self._rows, *lost], key=self._episode))
+        return [self._episode(cells) for cells in lost]
 
     def rows(self) -> list[dict[str, int | float | None]]:
         """The rows written so far, cells parsed as int, float or None (empty)."""
@@ -168,10 +241,8 @@ class MetricsWriter:
     def truncate_after(self, episode: int) -> None:
         """Drop the rows with ``episode`` greater than the given one (rows written after the
         checkpoint a run resumes from), atomically."""
-        header, *lines = self._read_lines()
-        at = header.index("episode")
-        kept = [line for line in lines if _parse(line[at]) <= episode]
-        atomic_write_bytes(self.path, self._format([header, *kept]))
+        _, *lines = self._read_lines()
+        self._write([line for line in lines if self._episode(line) <= episode])
 
     def last_episode(self) -> int | None:
         """Episode of the last row, or None when there is none."""
@@ -188,7 +259,11 @@ class RunExistsError(UserError, FileExistsError):
 
 
 class RunLockedError(UserError):
-    """Another process is writing the run folder."""
+    """Another process is writing the run folder (``pid``: the holder's, as its lock file says)."""
+
+    def __init__(self, message: str, pid: str):
+        super().__init__(message)
+        self.pid = pid
 
 
 class RunLock:
@@ -197,14 +272,15 @@ class RunLock:
     The OS drops the lock when its process ends, however it ends, so a killed run never leaves a
     stale lock. The file keeps the holder's pid, for the message another process gets. The
     file descriptor is close-on-exec, so game worker processes do not inherit the lock.
+    ``name`` locks another file of the folder the same way (the sweep driver's ``sweep.lock``).
     """
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, name: str = LOCK_FILE):
         try:
             import fcntl
         except ImportError:
             raise UserError("training needs a POSIX system (Linux, macOS) to lock its run folder") from None
-        path = folder / LOCK_FILE
+        path = folder / name
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
         except OSError as error:
@@ -216,7 +292,7 @@ class RunLock:
             os.close(fd)
             raise RunLockedError(
                 f"{folder} is in use by another training process (pid {holder}); "
-                f"wait for it to end, or stop it, before starting or resuming this run"
+                f"wait for it to end, or stop it, before starting or resuming this run", holder
             ) from None
         try:
             os.ftruncate(fd, 0)

@@ -23,6 +23,7 @@ import logging
 import math
 import signal
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import torch
@@ -32,8 +33,8 @@ from tqdm import tqdm
 
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.builders import (
-    EVAL_SET_TITLES, check_replay_memory, evaluate, make_agents, make_buffers, make_env, make_eval_sets,
-    make_n_step, make_policies, make_relabeller, reads_maps,
+    EVAL_SET_TITLES, check_replay_memory, evaluate, make_agents, make_buffers, make_env, make_eval_pool,
+    make_eval_sets, make_n_step, make_policies, make_relabeller, reads_maps,
 )
 from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
                                         save_checkpoint, set_aside)
@@ -42,7 +43,7 @@ from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import NStep
-from amtc.learning.replay import load_buffer_state_dict, without_maps
+from amtc.learning.replay import BatchSampler, load_buffer_state_dict, without_maps
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
@@ -80,8 +81,21 @@ def store(trial: Trial, buffers: dict, relabeller: HindsightRelabeller | None, m
             buffers[STUDENT_GROUP].extend(copies if n_step is None else n_step.copies(attempt, copies))
 
 
-def update(agent: TD3Agent, buffer, steps: int, trace_buffer=None) -> dict[str, float]:
-    """``steps`` gradient steps of one agent, once its buffer holds a batch."""
+def timed(batches: Iterable, state: TrainState, phase: str) -> Iterator:
+    """The items of ``batches``, the time spent producing each added to ``state``'s ``phase``."""
+    iterator = iter(batches)
+    while True:
+        with state.timing(phase):
+            item = next(iterator, None)
+        if item is None:
+            return
+        yield item
+
+
+def update(agent: TD3Agent, buffer: BatchSampler, steps: int, trace_buffer: BatchSampler | None = None
+           ) -> dict[str, float]:
+    """``steps`` gradient steps of one agent, once its buffer holds a batch (the buffers as
+    :class:`amtc.learning.replay.BatchSampler` s, or anything with ``sample``, ``batch_size`` and ``len``)."""
     losses: dict[str, float] = {}
     if len(buffer) < buffer.batch_size:
         return losses
@@ -110,21 +124,32 @@ def evaluation_line(episode: int, results: dict) -> str:
 
 
 class _StopRequest:
-    """Turns SIGINT into a flag read between batches, so the run stops at a clean point."""
+    """Turns SIGINT, SIGTERM and SIGHUP into a flag read between batches, so the run stops at a
+    clean point, with a checkpoint: Ctrl-C, what Slurm, Kubernetes, systemd and ``docker stop``
+    send, a closed terminal, and the signal a sweep's trainer gets when its driver dies. A
+    SIGHUP that is ignored (``nohup``) stays ignored."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self):
         self.requested = False
+        self._previous = {}
 
     def __enter__(self):
-        self._previous = signal.signal(signal.SIGINT, self._handle)
+        for number in self.SIGNALS:
+            if number == signal.SIGHUP and signal.getsignal(number) == signal.SIG_IGN:
+                continue
+            self._previous[number] = signal.signal(number, self._handle)
         return self
 
     def _handle(self, signum, frame):
         self.requested = True
-        logger.warning("interrupt received: finishing this batch, then saving a checkpoint")
+        logger.warning("interrupt received (%s): finishing this batch, then saving a checkpoint",
+                       signal.Signals(signum).name)
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self._previous)
+        for number, previous in self._previous.items():
+            signal.signal(number, signal.SIG_DFL if previous is None else previous)  # None: set in C
         return False
 
 
@@ -139,11 +164,13 @@ def _build(config: Config, device, cleanup: contextlib.ExitStack):
         cleanup.callback(env.close)
         agents = make_agents(config, device)
         eval_sets = make_eval_sets(config)
+        eval_pool = make_eval_pool(config)
+        cleanup.callback(eval_pool.close)
     except ValueError as error:
         if isinstance(error, ConfigError):
             raise
         raise ConfigError(f"the run cannot be built from this config: {error}") from error
-    return env, agents, buffers, eval_sets
+    return env, agents, buffers, eval_sets, eval_pool
 
 
 def _end_reached(config: Config, episodes: int, env_steps: int) -> bool:
@@ -204,11 +231,11 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
         device = resolve_device(config)
         torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
-        env, agents, buffers, eval_sets = _build(config, device, cleanup)
+        env, agents, buffers, eval_sets, eval_pool = _build(config, device, cleanup)
         if not resume:
             run = RunDir.create(out, config)
             cleanup.callback(run.close)
-        assembler = TrialAssembler(config.collector.num_envs)
+        assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config))
         relabeller = make_relabeller(config)
         n_step = make_n_step(config)
         maps = reads_maps(config)
@@ -245,26 +272,30 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
     student_steps = config.td3.student_gradient_steps or config.td3.gradient_steps
     finished = False
 
+    samplers = {group: BatchSampler(buffer) for group, buffer in buffers.items()}
+
     with cleanup, _StopRequest() as stop_request:
-        for batch in collector:
+        for batch in timed(collector, state, "collect"):
             state.env_steps += batch.numel()
             state.teacher_steps += int((batch["phase"] == TEACHER_PHASE).sum())
             state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
-            trials = assembler.add(batch)
-            for trial in trials:
-                store(trial, buffers, relabeller, maps, drives=config.her.traces, n_step=n_step)
-                state.record(trial, config.game.curriculum)
-            if not state.warming_up:
+            with state.timing("store"):
+                trials = assembler.add(batch)
                 for trial in trials:
-                    group = teacher_group(trial.record.teacher_index)
-                    learners = [(group, "teacher", None, config.td3.gradient_steps)] if group in agents else []
-                    learners.append((STUDENT_GROUP, "student", buffers.get("trace"), student_steps))
-                    for name, prefix, trace, steps in learners:
-                        step_losses = update(agents[name], buffers[name], steps, trace)
-                        for key, value in step_losses.items():
-                            state.losses[f"{prefix}_{key}"].append(value)
-                        if step_losses:
-                            state.gradient_steps += steps
+                    store(trial, buffers, relabeller, maps, drives=config.her.traces, n_step=n_step)
+                    state.record(trial, config.game.curriculum)
+            if not state.warming_up:
+                with state.timing("update"):
+                    for trial in trials:
+                        group = teacher_group(trial.record.teacher_index)
+                        learners = [(group, "teacher", None, config.td3.gradient_steps)] if group in agents else []
+                        learners.append((STUDENT_GROUP, "student", samplers.get("trace"), student_steps))
+                        for name, prefix, trace, steps in learners:
+                            step_losses = update(agents[name], samplers[name], steps, trace)
+                            for key, value in step_losses.items():
+                                state.losses[f"{prefix}_{key}"].append(value)
+                            if step_losses:
+                                state.gradient_steps += steps
             done = int(batch["next", "episode_done"].sum())
             state.episodes += done
             bar.update(done)
@@ -276,7 +307,9 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             if state.episodes >= state.next_eval or finished:
                 every = config.eval.every_episodes
                 state.next_eval = (state.episodes // every + 1) * every
-                results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device)
+                with state.timing("eval"):
+                    results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device, pool=eval_pool)
+                state.wall_time = time.perf_counter() - started
                 state.last_success = results["train"].success_rate
                 logger.info("%s", evaluation_line(state.episodes, results))
                 row = state.metrics_row(results)
@@ -289,9 +322,12 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
                 every = config.log.checkpoint_every_episodes
                 state.next_checkpoint = (state.episodes // every + 1) * every
-                save_checkpoint(run, state, agents, buffers, env, assembler, policy, finished=finished)
+                with state.timing("checkpoint"):
+                    save_checkpoint(run, state, agents, buffers, env, assembler, policy, finished=finished)
             bar.set_postfix(success="-" if math.isnan(state.last_success) else f"{state.last_success:.2f}",
                             steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
             if finished or stop_request.requested:
                 break
+    state.wall_time = time.perf_counter() - started
+    logger.info("time %s", state.time_split())
     return run.path, finished

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import collections
+import contextlib
 import math
+import time
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -11,6 +13,12 @@ import numpy as np
 from amtc.envs.rules import has_teachers
 from amtc.experiment.evaluation import EvalResult
 from amtc.learning.trials import Trial
+
+
+PHASES = ("collect", "store", "update", "eval", "checkpoint")
+"""The parts of the training loop whose wall time a run records (``<phase>_time`` columns):
+collecting a batch, cutting it into trials and storing them (relabelled copies and n-step rows
+included), the gradient steps, evaluating the student, saving checkpoints."""
 
 
 def _mean(values) -> float | None:
@@ -39,6 +47,8 @@ class TrainState:
     teacher_rewards: list = field(default_factory=list)
     goal_distances: collections.deque = field(default_factory=lambda: collections.deque(maxlen=100))
     losses: dict = field(default_factory=lambda: collections.defaultdict(list))
+    phase_times: dict = field(default_factory=lambda: dict.fromkeys(PHASES, 0.0))
+    """Seconds spent so far in each of :data:`PHASES`."""
 
     def __post_init__(self):
         if not self.teacher_rewards:
@@ -52,9 +62,27 @@ class TrainState:
 
     @classmethod
     def from_state_dict(cls, state: dict) -> "TrainState":
+        state = dict(state)
+        state.setdefault("phase_times", dict.fromkeys(PHASES, 0.0))  # checkpoints from before the split
         restored = cls(**state)
         restored.losses = collections.defaultdict(list, state["losses"])
         return restored
+
+    @contextlib.contextmanager
+    def timing(self, phase: str):
+        """Adds the wall time of the block to ``phase_times[phase]``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.phase_times[phase] += time.perf_counter() - start
+
+    def time_split(self) -> str:
+        """One line: the seconds of each phase and their share of the run's wall time."""
+        total = max(self.wall_time, 1e-9)
+        parts = [f"{phase} {seconds:.1f} s ({100 * seconds / total:.0f}%)" for phase, seconds in self.phase_times.items()]
+        rest = self.wall_time - sum(self.phase_times.values())
+        return f"{self.wall_time:.1f} s: " + ", ".join(parts) + f", other {rest:.1f} s ({100 * rest / total:.0f}%)"
 
     def record(self, trial: Trial, curriculum: str) -> None:
         self.student_rewards.append(trial.record.student_reward)
@@ -81,6 +109,7 @@ class TrainState:
             "loss_bc": _mean(self.losses["student_loss_bc"]),
             "loss_teacher_actor": _mean(self.losses["teacher_loss_actor"]),
             "loss_teacher_critic": _mean(self.losses["teacher_loss_qvalue"]),
+            **{f"{phase}_time": round(seconds, 3) for phase, seconds in self.phase_times.items()},
         }
         for k, rewards in enumerate(self.teacher_rewards):
             row[f"teacher_{k}_reward_last100"] = _mean(rewards)

@@ -157,6 +157,11 @@ class BCLoss(LossModule):
         student_input = tensordict.select(*self.actor_network.in_keys)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             student_action = self.actor_network(student_input).get(self.tensor_keys.action)
+        return self.from_student_action(tensordict, student_action)
+
+    def from_student_action(self, tensordict: TensorDictBase, student_action: torch.Tensor) -> TensorDictBase:
+        """``forward``'s result given the student actor's action on each row of ``tensordict``
+        (:class:`amtc.learning.fast_step.BoundTD3Losses` computes it without a parameter swap)."""
         if self.target == "trace":
             target_action = tensordict.get(self.tensor_keys.action)
         else:

@@ -30,7 +30,7 @@ import torch
 from tensordict import TensorDict
 
 from amtc.envs import raster
-from amtc.envs.rules import reached
+from amtc.envs.rules import reached_all
 
 GOAL = slice(7, 9)
 """Where the goal sits in the student's state."""
@@ -106,9 +106,7 @@ class HindsightRelabeller:
             maps[:, GOAL_CHANNEL] = discs
             transitions["next", "occupancy"][:, GOAL_CHANNEL] = discs
         positions = transitions["next", "state"][:, :2]
-        success = torch.tensor([reached(position, goal, self.success_radius)[0]
-                                for position, goal in zip(positions.tolist(), goals.tolist())])
-        success = success.reshape(-1, 1)
+        success = torch.from_numpy(reached_all(positions.numpy(), goals.numpy(), self.success_radius)).reshape(-1, 1)
         transitions["next", "reward"] = torch.where(success, self.success_reward,
                                                     self.failure_reward).to(torch.float32)
         transitions["next", "terminated"] = success

@@ -24,7 +24,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict
 
-from amtc.envs.rules import reached
+from amtc.envs.rules import reached_all
 from amtc.learning.hindsight import GOAL, GOAL_CHANNEL
 
 STEPS = "steps_to_next_obs"
@@ -62,8 +62,7 @@ class NStep:
         index, valid = self._window(steps, length)
         goals = copies["state"][:, GOAL]
         positions = attempt["next", "state"][:, :2][index]
-        terminal = torch.tensor([[reached(position, goal, self.success_radius)[0] for position in window]
-                                 for window, goal in zip(positions.tolist(), goals.tolist())]) & valid
+        terminal = torch.from_numpy(reached_all(positions.numpy(), goals.numpy()[:, None, :], self.success_radius)) & valid
         rewards = torch.where(terminal, self.success_reward, self.failure_reward)
         return self._combine(attempt, copies, steps, rewards, terminal, valid, goals=goals)
 

@@ -52,11 +52,14 @@ Initialisation is PyTorch's default, drawn from the global torch RNG: the caller
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
+from torch.nn import functional as F
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
@@ -270,11 +273,45 @@ def car_window(maps: torch.Tensor, state: torch.Tensor, side: int) -> torch.Tens
     return window
 
 
+class EncoderInputs(NamedTuple):
+    """What an encoder's layers read, computed from (state, map) once: the state MLP's input
+    (the car-frame features, pose-free selection and goal bearing applied) and the float maps the
+    convolutions see (pooled or cropped), None without a map."""
+
+    vector: torch.Tensor
+    maps: torch.Tensor | None
+
+
+Params = Mapping[str, torch.Tensor]
+"""A network's parameters by name (``named_parameters`` names), used in place of its own."""
+
+
+def run_layers(layers: nn.Sequential, x: torch.Tensor, params: Params | None, prefix: str) -> torch.Tensor:
+    """``layers(x)``, or with ``params`` the same layers on those tensors (named ``prefix`` +
+    the layer's own names): the functional form calls the same kernels in the same order, so
+    both give the same numbers to the bit."""
+    if params is None:
+        return layers(x)
+    for name, layer in layers.named_children():
+        if isinstance(layer, nn.Linear):
+            x = F.linear(x, params[f"{prefix}{name}.weight"], params[f"{prefix}{name}.bias"])
+        elif isinstance(layer, nn.Conv2d):
+            x = F.conv2d(x, params[f"{prefix}{name}.weight"], params[f"{prefix}{name}.bias"], layer.stride,
+                         layer.padding, layer.dilation, layer.groups)
+        elif next(layer.parameters(recurse=True), None) is None:
+            x = layer(x)
+        else:
+            raise TypeError(f"run_layers has no functional form for {type(layer).__name__}")
+    return x
+
+
 class MapStateEncoder(nn.Module):
     """Features of (state, map): conv stack over the map, one linear layer over the state (with
     the car-frame features when ``network.car_frame``) and any ``extra`` inputs after it.
 
-    Accepts any leading batch dimensions (none for a single observation).
+    Accepts any leading batch dimensions (none for a single observation). ``prepare`` computes
+    the inputs of the layers and ``encode`` runs them, so a learner that runs several networks
+    of the same spec on one batch computes the inputs once (:mod:`amtc.learning.fast_step`).
     """
 
     def __init__(self, *, state_dim: int, map_channels: int, network: NetworkSpec, extra_dim: int = 0,
@@ -305,8 +342,12 @@ class MapStateEncoder(nn.Module):
         self.map_pool = network.map_pool
         self.out_features = in_channels * network.map_output_size(map_size) ** 2 + network.state_hidden
 
-    def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
-                extra: torch.Tensor | None = None) -> torch.Tensor:
+    def input_spec(self) -> tuple:
+        """What ``prepare`` depends on: encoders with equal specs take the same inputs."""
+        return (self.map_view, self.crop, self.map_pool, self.car_frame, self.goal_bearing, self.egocentric)
+
+    def prepare(self, state: torch.Tensor, occupancy: torch.Tensor) -> EncoderInputs:
+        """The inputs of the layers: exact functions of the observation."""
         if self.car_frame:
             vector = car_frame_features(state, goal_bearing=self.goal_bearing)
             if self.egocentric:
@@ -315,19 +356,30 @@ class MapStateEncoder(nn.Module):
             vector = torch.cat([state, goal_bearing_feature(state)], dim=-1)
         else:
             vector = state
-        if extra is not None:
-            vector = torch.cat([vector, extra], dim=-1)
         if self.conv is None:
-            return self.vector(vector)
-        batch_shape = occupancy.shape[:-3]
+            return EncoderInputs(vector, None)
         maps = occupancy.reshape(-1, *occupancy.shape[-3:])
         if self.map_view == "crop":
             maps = car_window(maps, state.reshape(-1, state.shape[-1]), self.crop)
         elif self.map_pool > 1:
             maps = max_pool_map(maps, self.map_pool)
-        maps = maps.to(torch.float32)
-        map_features = self.conv(maps).reshape(*batch_shape, -1)
-        return torch.cat([map_features, self.vector(vector)], dim=-1)
+        return EncoderInputs(vector, maps.to(torch.float32))
+
+    def encode(self, inputs: EncoderInputs, extra: torch.Tensor | None = None, params: Params | None = None,
+               prefix: str = "") -> torch.Tensor:
+        """The features, from ``prepare``'s inputs (and ``params`` in place of this module's own,
+        named ``prefix`` + this module's names)."""
+        vector = inputs.vector if extra is None else torch.cat([inputs.vector, extra], dim=-1)
+        vector = run_layers(self.vector, vector, params, f"{prefix}vector.")
+        if self.conv is None:
+            return vector
+        batch_shape = vector.shape[:-1]
+        map_features = run_layers(self.conv, inputs.maps, params, f"{prefix}conv.").reshape(*batch_shape, -1)
+        return torch.cat([map_features, vector], dim=-1)
+
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor,
+                extra: torch.Tensor | None = None) -> torch.Tensor:
+        return self.encode(self.prepare(state, occupancy), extra)
 
 
 class ConvActor(nn.Module):
@@ -355,9 +407,14 @@ class ConvActor(nn.Module):
         self.register_buffer("action_low", action_low)
         self.register_buffer("action_high", action_high)
 
-    def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
-        squashed = torch.tanh(self.head(self.encoder(state, occupancy)))
+    def act(self, inputs: EncoderInputs, params: Params | None = None) -> torch.Tensor:
+        """The action from the encoder's prepared inputs (with ``params`` in place of this actor's own)."""
+        features = self.encoder.encode(inputs, params=params, prefix="encoder.")
+        squashed = torch.tanh(run_layers(self.head, features, params, "head."))
         return self.action_low + (squashed + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+    def forward(self, state: torch.Tensor, occupancy: torch.Tensor) -> torch.Tensor:
+        return self.act(self.encoder.prepare(state, occupancy))
 
 
 class ConvCritic(nn.Module):
@@ -379,8 +436,13 @@ class ConvCritic(nn.Module):
         )
         self.head = _mlp(self.encoder.out_features, network.head, 1)
 
+    def value(self, inputs: EncoderInputs, action: torch.Tensor, params: Params | None = None) -> torch.Tensor:
+        """Q from the encoder's prepared inputs (with ``params`` in place of this critic's own)."""
+        return run_layers(self.head, self.encoder.encode(inputs, action, params=params, prefix="encoder."),
+                          params, "head.")
+
     def forward(self, state: torch.Tensor, occupancy: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        return self.head(self.encoder(state, occupancy, action))
+        return self.value(self.encoder.prepare(state, occupancy), action)
 
 
 def make_actor(

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 from tensordict import TensorDict
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import LazyTensorStorage, RandomSampler, TensorDictReplayBuffer
 from torchrl.envs.transforms import Transform
 
 from amtc.envs.raster import MAP_PIXELS
@@ -92,6 +92,50 @@ def make_buffer(size: int, batch_size: int, packed_maps: bool = False) -> Tensor
     ``packed_maps``, its maps are stored 8 pixels to a byte (:class:`PackedMaps`)."""
     return TensorDictReplayBuffer(storage=LazyTensorStorage(max_size=size), batch_size=batch_size,
                                   transform=PackedMaps() if packed_maps else None)
+
+
+class BatchSampler:
+    """``buffer.sample()`` without its per-call machinery: the same indices from the same draw of
+    the torch RNG, the same rows (maps unpacked as :class:`PackedMaps` gives them), gathered
+    straight from the storage's tensors.
+
+    A TorchRL buffer's ``sample`` runs its sampler, writer locks, storage indexing, collate
+    function and transforms through TensorDict code on every call: about 0.5 ms on this CPU,
+    a tenth of a small learner's whole gradient step. Only a uniform sampler over a 1-d tensor
+    storage with at most :class:`PackedMaps` for a transform is supported, and checked.
+    """
+
+    def __init__(self, buffer: TensorDictReplayBuffer):
+        transforms = list(buffer.transform)
+        if not isinstance(buffer.sampler, RandomSampler) or not isinstance(buffer.storage, LazyTensorStorage) \
+                or any(not isinstance(transform, PackedMaps) for transform in transforms):
+            raise ValueError("BatchSampler needs a uniform sampler over a LazyTensorStorage, with at most "
+                             "PackedMaps as its transform")
+        self.buffer = buffer
+        self._pixels = transforms[0].pixels if transforms else None
+        self._storage: TensorDict | None = None
+        self._leaves: list[tuple] = []
+
+    def __len__(self) -> int:
+        return len(self.buffer)
+
+    @property
+    def batch_size(self) -> int:
+        return self.buffer.batch_size
+
+    def sample(self) -> TensorDict:
+        storage = self.buffer.storage
+        if storage._storage is not self._storage:
+            # The storage's tensors are allocated on its first write and replaced only by a load.
+            self._storage = storage._storage
+            self._leaves = list(self._storage.items(include_nested=True, leaves_only=True))
+        index = storage._rand_given_ndim(self.buffer.batch_size)
+        rows = {key: tensor[index] for key, tensor in self._leaves}
+        if self._pixels is not None:
+            for key in MAP_KEYS:
+                if key in rows:
+                    rows[key] = unpack_maps(rows[key], self._pixels, self._pixels)
+        return TensorDict(rows, batch_size=[index.shape[0]])
 
 
 _PACKED = "packed_bits"

@@ -25,11 +25,13 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
-from torchrl.objectives import SoftUpdate, TD3Loss, ValueEstimators
+from torchrl.objectives import TD3Loss, ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
 from amtc.envs.world import TIME_STEP
 from amtc.learning.bc_loss import BCLoss
+from amtc.learning.fast_exploration import FastExploration
+from amtc.learning.fast_step import BoundTD3Losses, ForeachSoftUpdate
 from amtc.learning.networks import LIGHT, NetworkSpec, make_action_spec, make_actor, make_critic
 
 
@@ -112,6 +114,13 @@ class ClippedTD0Estimator(TD0Estimator):
         return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
 
 
+def _on(batch: TensorDictBase, device: torch.device) -> TensorDictBase:
+    """``batch`` on ``device``; unchanged (no copy, no TensorDict pass) when every tensor is there."""
+    if batch.device == device or all(tensor.device == device for tensor in batch.values(True, True)):
+        return batch
+    return batch.to(device)
+
+
 def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bounded,
                             device: torch.device) -> TensorDictModuleBase:
     """TorchRL's exploration noise for one group; the noisy action is projected onto the box.
@@ -144,12 +153,19 @@ class TD3Agent:
         bc_loss: a ``BCLoss`` over this ``actor``, or None for no behaviour cloning.
         vmap_critics: run the twin critics through ``torch.vmap`` (TorchRL's default) instead of
             a loop. Off by default: on this CPU, vmapped convolutions made a whole update about 1.9x
-            slower (benchmarks/update_speed.py --vmap-critics); worth re-measuring on a GPU.
+            slower (measured with an earlier form of benchmarks/update_speed.py); worth
+            re-measuring on a GPU. Only the TorchRL path (``fast=False``) reads it.
+        fast: compute the losses with :class:`amtc.learning.fast_step.BoundTD3Losses`
+            (``bound_losses``: the same numbers as ``TD3Loss`` to the bit, without its per-forward
+            parameter swaps) and collect with ``FastExploration``; False runs
+            ``TD3Loss.value_loss`` / ``actor_loss``, the BC module and TorchRL's exploration
+            modules themselves (``bound_losses`` is None).
         device: where every network, optimiser state and batch lives.
 
     ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds Gaussian
     noise (i.i.d. or Ornstein-Uhlenbeck, see ``TD3Hyperparameters.exploration_correlation``) and
-    clips the action to the box, for collection.
+    clips the action to the box, for collection; ``collection_policy`` is the same policy as
+    collection runs it (:class:`amtc.learning.fast_exploration.FastExploration` on the fast path).
     """
 
     def __init__(
@@ -161,6 +177,7 @@ class TD3Agent:
         hyperparameters: TD3Hyperparameters = TD3Hyperparameters(),
         bc_loss: BCLoss | None = None,
         vmap_critics: bool = False,
+        fast: bool = True,
         device: torch.device | str = "cpu",
     ):
         if bc_loss is not None and bc_loss.actor_network is not actor:
@@ -192,14 +209,18 @@ class TD3Agent:
             estimator.set_keys(value=keys.state_action_value, reward=keys.reward, done=keys.done,
                                terminated=keys.terminated)
             self.loss.make_value_estimator(estimator)
-        self.target_updater = SoftUpdate(self.loss, tau=hyperparameters.tau)
+        self.target_updater = ForeachSoftUpdate(self.loss, tau=hyperparameters.tau)
+        self.bound_losses = BoundTD3Losses(self.loss, bc_loss) if fast else None
 
         self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device)
         self.exploration_policy = TensorDictSequential(self.actor, self.exploration_module)
+        self.collection_policy = (FastExploration(self.actor, self.exploration_module, self.action_spec) if fast
+                                  else self.exploration_policy)
 
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=hyperparameters.actor_lr)
+        # foreach: one kernel call per step for all parameters, the same numbers as the loop.
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=hyperparameters.actor_lr, foreach=True)
         critic_params = [p for p in self.loss.qvalue_network_params.values(True, True) if p.requires_grad]
-        self.critic_optimizer = torch.optim.Adam(critic_params, lr=hyperparameters.critic_lr)
+        self.critic_optimizer = torch.optim.Adam(critic_params, lr=hyperparameters.critic_lr, foreach=True)
         self.num_updates = 0
 
     @property
@@ -227,10 +248,14 @@ class TD3Agent:
         if self.needs_bc_batch and bc_batch is None:
             raise ValueError("this actor step needs bc_batch: the agent's BC target is 'trace'")
         actor_step = self.next_update_trains_actor
-        batch = batch.to(self.device)
+        batch = _on(batch, self.device)
         self.num_updates += 1
 
-        loss_qvalue, _ = self.loss.value_loss(batch)
+        if self.bound_losses is not None:
+            prepared = self.bound_losses.prepare(batch)
+            loss_qvalue = self.bound_losses.value_loss(batch, prepared)
+        else:
+            loss_qvalue, _ = self.loss.value_loss(batch)
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_qvalue.backward()
         self.critic_optimizer.step()
@@ -238,11 +263,11 @@ class TD3Agent:
         if not actor_step:
             return losses
 
-        loss_actor, _ = self.loss.actor_loss(batch)
+        loss_actor = self.bound_losses.actor_loss(prepared) if self.bound_losses is not None else self.loss.actor_loss(batch)[0]
         total = loss_actor
         if self._uses_bc():
-            bc_data = batch if self.bc_loss.target == "policy" else bc_batch.to(self.device)
-            bc = self.bc_loss(bc_data)
+            bc_data = batch if self.bc_loss.target == "policy" else _on(bc_batch, self.device)
+            bc = self.bound_losses.bc(bc_data) if self.bound_losses is not None else self.bc_loss(bc_data)
             total = total + bc["loss_bc"]
             losses["loss_bc"] = bc["loss_bc"].item()
             losses["bc_distance"] = bc["bc_distance"].item()
@@ -269,8 +294,11 @@ class TD3Agent:
         if missing:
             raise ValueError(f"TD3Agent state is missing {sorted(missing)}")
         self.loss.load_state_dict(state["loss"])
-        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
-        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        for optimizer, saved in ((self.actor_optimizer, state["actor_optimizer"]),
+                                 (self.critic_optimizer, state["critic_optimizer"])):
+            optimizer.load_state_dict(saved)
+            for group in optimizer.param_groups:
+                group["foreach"] = True  # checkpoints from before the foreach optimisers: same numbers
         self.exploration_module.load_state_dict(state["exploration"])
         self.num_updates = int(state["num_updates"])
 
@@ -285,6 +313,7 @@ def make_agent(
     bc_weight: float = 0.0,
     teacher_actors: Sequence[TensorDictModule] = (),
     vmap_critics: bool = False,
+    fast: bool = True,
     device: torch.device | str = "cpu",
 ) -> TD3Agent:
     """A ``TD3Agent`` with fresh ``make_actor``/``make_critic`` networks.
@@ -305,5 +334,6 @@ def make_agent(
         hyperparameters=hyperparameters,
         bc_loss=bc_loss,
         vmap_critics=vmap_critics,
+        fast=fast,
         device=device,
     )

@@ -32,18 +32,28 @@ class UniformPolicy(TensorDictModuleBase):
         self.out_keys = ["action"]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        noise = torch.rand(*tensordict.batch_size, self.low.shape[-1], device=self.low.device)
-        return tensordict.set("action", self.low + (self.high - self.low) * noise)
+        return tensordict.set("action", self._draw(tensordict.batch_size))
+
+    def act_tensors(self, state, occupancy, is_init, memory) -> tuple[torch.Tensor, dict]:
+        """``forward`` on plain tensors (:class:`CurriculumPolicy` calls policies that have it so)."""
+        return self._draw(state.shape[:-1]), {}
+
+    def _draw(self, rows) -> torch.Tensor:
+        noise = torch.rand(*rows, self.low.shape[-1], device=self.low.device)
+        return self.low + (self.high - self.low) * noise
 
 
 class CurriculumPolicy(TensorDictModuleBase):
     """Writes ``action`` for every row from the policy of the agent whose turn it is.
 
     ``policies`` maps ``teacher_{k}`` and ``student`` to TensorDict modules reading flat
-    ``state`` / ``occupancy`` (and ``is_init``) and writing ``action``. Whatever else a policy
-    writes (the Ornstein-Uhlenbeck module's noise and step count) is its memory: kept here per
-    group and game row and handed back on that row's next turn of the group, so temporally
-    correlated noise runs on across turns and restarts where ``is_init`` is set.
+    ``state`` / ``occupancy`` (and ``is_init``) and writing ``action``, or to objects with the
+    same policy on plain tensors, ``act_tensors(state, occupancy, is_init, memory) -> (action,
+    memory)`` (:class:`amtc.learning.fast_exploration.FastExploration`, :class:`UniformPolicy`),
+    which skip the TensorDict work. Whatever else a policy writes (the Ornstein-Uhlenbeck
+    module's noise and step count) is its memory: kept here per group and game row and handed
+    back on that row's next turn of the group, so temporally correlated noise runs on across
+    turns and restarts where ``is_init`` is set.
     """
 
     def __init__(self, policies: Mapping[str, TensorDictModuleBase], n_teachers: int,
@@ -72,20 +82,28 @@ class CurriculumPolicy(TensorDictModuleBase):
             state, occupancy = state.index_select(0, rows), occupancy.index_select(0, rows)
         if state.device != self.device:
             state, occupancy = state.to(self.device), occupancy.to(self.device)
-        inputs = TensorDict({"state": state, "occupancy": occupancy}, batch_size=[count])
-        if "is_init" in tensordict.keys():
-            inputs["is_init"] = tensordict["is_init"].index_select(0, rows).to(self.device)
+        is_init = tensordict["is_init"].index_select(0, rows).to(self.device) if "is_init" in tensordict.keys() else None
         memory = self.memory.setdefault(group, {})
         local_rows = rows.to(self.device)
-        for key, value in memory.items():
-            inputs.set(key, value.index_select(0, local_rows))
-        out = self.policies[group](inputs)
-        for key in out.keys() - _POLICY_IO_KEYS - memory.keys():
-            value = out.get(key)
+        policy = self.policies[group]
+        if hasattr(policy, "act_tensors"):
+            chosen, written = policy.act_tensors(
+                state, occupancy, is_init, {key: value.index_select(0, local_rows) for key, value in memory.items()})
+        else:
+            inputs = TensorDict({"state": state, "occupancy": occupancy}, batch_size=[count])
+            if is_init is not None:
+                inputs["is_init"] = is_init
+            for key, value in memory.items():
+                inputs.set(key, value.index_select(0, local_rows))
+            out = policy(inputs)
+            chosen = out["action"]
+            written = {key: out.get(key) for key in out.keys() - _POLICY_IO_KEYS}
+        for key in written.keys() - memory.keys():
+            value = written[key]
             memory[key] = value.new_zeros((action.shape[0], *value.shape[1:]))
         for key, value in memory.items():
-            value.index_copy_(0, local_rows, out.get(key))
-        action.index_copy_(0, rows, out["action"].to(action.device, torch.float32))
+            value.index_copy_(0, local_rows, written[key])
+        action.index_copy_(0, rows, chosen.to(action.device, torch.float32))
 
     def memory_state_dict(self) -> dict:
         """The policies' per-row memory, for an exact resume."""

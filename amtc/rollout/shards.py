@@ -254,10 +254,12 @@ def _serve(connection: Connection, memory_fd: int) -> None:
     """The child process: build the shard from the first message (its views in the shared
     memory of file descriptor ``memory_fd``), then answer calls until ``close`` or the pipe ends.
 
-    SIGINT is ignored: Ctrl-C reaches the whole process group, and the parent, which saves a
-    checkpoint on it, still needs the games' states.
+    SIGINT, SIGTERM and SIGHUP are ignored: Ctrl-C, a scheduler's time limit and a closed
+    terminal reach the whole process group, and the parent, which saves a checkpoint on each of
+    them, still needs the games' states. The child ends when the parent closes the pipe.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for number in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(number, signal.SIG_IGN)
     try:
         count, curriculum, game_kwargs, num_games, start = connection.recv()
         memory = mmap.mmap(memory_fd, view_bytes(num_games))
