@@ -29,6 +29,7 @@ table), ``learning_speed.png``, ``learning_speed.json`` (the figures), and the r
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import datetime
 import json
@@ -40,17 +41,17 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from amtc.experiment.config import ConfigError, load_config  # noqa: E402
-from amtc.experiment.files import atomic_write_bytes  # noqa: E402
+from amtc.experiment.config import ConfigError, load_config
+from amtc.experiment.files import atomic_write_bytes
 
 THRESHOLDS = (0.5, 0.8)
 AMTC, SB3 = "amtc", "sb3"
@@ -249,36 +250,37 @@ def run_learners(amtc_command: list[str], sb3_command: list[str], amtc_run: Path
     """Start both learners at once; stop amtc ``budget_s`` after its run folder appears; raise
     :class:`BenchmarkError` with the log's tail if either fails."""
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    handles = {name: open(path, "w") for name, path in logs.items()}
-    processes = {}
-    try:
-        processes[AMTC] = subprocess.Popen(amtc_command, stdout=handles[AMTC], stderr=subprocess.STDOUT, env=env)
-        processes[SB3] = subprocess.Popen(sb3_command, stdout=handles[SB3], stderr=subprocess.STDOUT, env=env)
-        launched = time.monotonic()
-        amtc_started = stop_sent = None
-        while any(process.poll() is None for process in processes.values()):
-            now = time.monotonic()
-            if amtc_started is None and (amtc_run / "config.yaml").exists():
-                amtc_started = now
-            if processes[AMTC].poll() is None:
-                if stop_sent is None and amtc_started is not None and now >= amtc_started + budget_s:
-                    processes[AMTC].send_signal(signal.SIGINT)
-                    stop_sent = now
-                if stop_sent is not None and now > stop_sent + STOP_GRACE_S:
-                    _stop(processes[AMTC])
-            if now > launched + budget_s + STARTUP_LIMIT_S + STOP_GRACE_S:
-                raise BenchmarkError(f"the learners ran {STARTUP_LIMIT_S + STOP_GRACE_S:.0f} s past the budget")
-            if processes[SB3].poll() not in (None, 0):
-                raise BenchmarkError(f"the SB3 run failed (exit {processes[SB3].returncode}):\n{_log_tail(logs[SB3])}")
-            amtc_code = processes[AMTC].poll()
-            if amtc_code is not None and not (amtc_code == 0 or (stop_sent is not None and amtc_code in (130, -signal.SIGINT))):
-                raise BenchmarkError(f"the amtc run failed (exit {amtc_code}):\n{_log_tail(logs[AMTC])}")
-            time.sleep(POLL_S)
-    finally:
-        for process in processes.values():
-            _stop(process)
-        for handle in handles.values():
-            handle.close()
+    with contextlib.ExitStack() as files:
+        handles = {name: files.enter_context(open(path, "w")) for name, path in logs.items()}
+        processes = {}
+        try:
+            processes[AMTC] = subprocess.Popen(amtc_command, stdout=handles[AMTC], stderr=subprocess.STDOUT, env=env)
+            processes[SB3] = subprocess.Popen(sb3_command, stdout=handles[SB3], stderr=subprocess.STDOUT, env=env)
+            launched = time.monotonic()
+            amtc_started = stop_sent = None
+            while any(process.poll() is None for process in processes.values()):
+                now = time.monotonic()
+                if amtc_started is None and (amtc_run / "config.yaml").exists():
+                    amtc_started = now
+                if processes[AMTC].poll() is None:
+                    if stop_sent is None and amtc_started is not None and now >= amtc_started + budget_s:
+                        processes[AMTC].send_signal(signal.SIGINT)
+                        stop_sent = now
+                    if stop_sent is not None and now > stop_sent + STOP_GRACE_S:
+                        _stop(processes[AMTC])
+                if now > launched + budget_s + STARTUP_LIMIT_S + STOP_GRACE_S:
+                    raise BenchmarkError(f"the learners ran {STARTUP_LIMIT_S + STOP_GRACE_S:.0f} s past the budget")
+                if processes[SB3].poll() not in (None, 0):
+                    raise BenchmarkError(f"the SB3 run failed (exit {processes[SB3].returncode}):\n"
+                                         f"{_log_tail(logs[SB3])}")
+                amtc_code = processes[AMTC].poll()
+                stopped = stop_sent is not None and amtc_code in (130, -signal.SIGINT)
+                if amtc_code is not None and not (amtc_code == 0 or stopped):
+                    raise BenchmarkError(f"the amtc run failed (exit {amtc_code}):\n{_log_tail(logs[AMTC])}")
+                time.sleep(POLL_S)
+        finally:
+            for process in processes.values():
+                _stop(process)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -29,21 +29,27 @@ import json
 import re
 import shutil
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from amtc.experiment.run_dir import METRICS_FILE, atomic_write_bytes  # noqa: E402
-from benchmarks.stats import (  # noqa: E402
-    CONFIDENCE, RESAMPLES, Estimate, bootstrap_band, bootstrap_ci, read_metrics, step_interpolate,
+from amtc.experiment.run_dir import METRICS_FILE, atomic_write_bytes
+from benchmarks.stats import (
+    CONFIDENCE,
+    RESAMPLES,
+    Estimate,
+    bootstrap_band,
+    bootstrap_ci,
+    read_metrics,
+    step_interpolate,
 )
-from benchmarks.sweep import DEFAULT_PRESETS, SWEEP_FILE  # noqa: E402
+from benchmarks.sweep import DEFAULT_PRESETS, SWEEP_FILE
 
 BASELINE = "no-curriculum"
 TEACHER_CONDITIONS = ("1-teacher", "2-teacher", "4-teacher")

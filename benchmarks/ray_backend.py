@@ -27,9 +27,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
 
 import ray
 import ray.cloudpickle
@@ -227,7 +227,7 @@ def run_sweep_ray(jobs: Sequence[Job], options: RayOptions, *, resume_supported:
             reports[job] = RunReport(job, "FAILED", attempt.number, elapsed(job), attempt.where, error)
 
     try:
-        for job, command, how in todo:
+        for job, command, _ in todo:
             submit(job, command, 1)
         report(f"ray: {len(todo)} runs submitted to a cluster of "
                f"{_resources_line(ray.cluster_resources())}")

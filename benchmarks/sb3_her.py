@@ -130,49 +130,49 @@ def run(config: Config, seconds: float, csv_path: str | Path, *, seed: int,
     model = make_model(make_training_env(config, seed), seed)
     student = SB3Student(model)
     rows: list[dict] = []
-    handle = open(csv_path, "w", newline="")
-    writer = csv.DictWriter(handle, fieldnames=COLUMNS)
-    writer.writeheader()
-    handle.flush()
-
-    def evaluation_row(wall_time: float) -> dict:
-        results = evaluate(student, eval_sets, config, "cpu")
-        train, track = results["train"], results.get("racetrack")
-        row = {"env_steps": model.num_timesteps, "episodes": model._episode_num,
-               "gradient_steps": model._n_updates, "wall_time": round(wall_time, 3),
-               "success_rate": train.success_rate,
-               "racetrack_success_rate": track.success_rate if track else None,
-               "final_distance": train.final_distance,
-               "racetrack_final_distance": track.final_distance if track else None,
-               "steps_to_goal": None if np.isnan(train.steps_to_goal) else train.steps_to_goal}
-        rows.append(row)
-        writer.writerow(row)
+    with open(csv_path, "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+        writer.writeheader()
         handle.flush()
-        logger.info("sb3: %d env steps, %.0f s: held-out success %.2f", row["env_steps"], wall_time,
-                    row["success_rate"])
-        return row
 
-    class Evaluations(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.last_steps, self.last_time = 0, 0.0
+        def evaluation_row(wall_time: float) -> dict:
+            results = evaluate(student, eval_sets, config, "cpu")
+            train, track = results["train"], results.get("racetrack")
+            row = {"env_steps": model.num_timesteps, "episodes": model._episode_num,
+                   "gradient_steps": model._n_updates, "wall_time": round(wall_time, 3),
+                   "success_rate": train.success_rate,
+                   "racetrack_success_rate": track.success_rate if track else None,
+                   "final_distance": train.final_distance,
+                   "racetrack_final_distance": track.final_distance if track else None,
+                   "steps_to_goal": None if np.isnan(train.steps_to_goal) else train.steps_to_goal}
+            rows.append(row)
+            writer.writerow(row)
+            handle.flush()
+            logger.info("sb3: %d env steps, %.0f s: held-out success %.2f", row["env_steps"], wall_time,
+                        row["success_rate"])
+            return row
 
-        def _on_step(self) -> bool:
-            now = time.perf_counter() - started
-            if now >= seconds:
-                return False
-            if self.num_timesteps - self.last_steps >= eval_every_steps or now - self.last_time >= eval_every_seconds:
-                evaluation_row(now)
-                self.last_steps, self.last_time = self.num_timesteps, now
-            return True
+        class Evaluations(BaseCallback):
+            def _on_training_start(self) -> None:
+                self.last_steps, self.last_time = 0, 0.0
 
-    try:
-        started = time.perf_counter()
-        model.learn(total_timesteps=10**9, callback=Evaluations())
-        if not rows or rows[-1]["env_steps"] != model.num_timesteps:
-            evaluation_row(time.perf_counter() - started)
-    finally:
-        handle.close()
-        model.get_env().close()
+            def _on_step(self) -> bool:
+                now = time.perf_counter() - started
+                if now >= seconds:
+                    return False
+                due = self.num_timesteps - self.last_steps >= eval_every_steps
+                if due or now - self.last_time >= eval_every_seconds:
+                    evaluation_row(now)
+                    self.last_steps, self.last_time = self.num_timesteps, now
+                return True
+
+        try:
+            started = time.perf_counter()
+            model.learn(total_timesteps=10**9, callback=Evaluations())
+            if not rows or rows[-1]["env_steps"] != model.num_timesteps:
+                evaluation_row(time.perf_counter() - started)
+        finally:
+            model.get_env().close()
     return rows
 
 

@@ -5,8 +5,9 @@
 
 Runs ``measure()`` of ``benchmarks/world_speed.py`` (physics, analytic maps, camera maps),
 ``game_speed.py`` (the AEC game over the bare world), ``collection_speed.py`` (raw game, two raw
-games in two processes, TorchRL's generic wrapper, the lean adapter in one and two processes) and ``update_speed.py`` (the trainer's gradient step against a
-minimal PyTorch one, default and cpu-random presets), and writes their medians, the ratios and the goals of the
+games in two processes, TorchRL's generic wrapper, the lean adapter in one and two processes) and
+``update_speed.py`` (the trainer's gradient step against a minimal PyTorch one, default and
+cpu-random presets), and writes their medians, the ratios and the goals of the
 earlier issues with the date and the machine. torch runs on one thread, as in training.
 ``--quick`` uses tiny sizes: its figures are noisy and only show that the suite runs.
 """
@@ -126,8 +127,7 @@ def _collection_goal(collection: dict) -> list[str]:
     if not settings:
         return [_ratio_line("(3) / (1)", None, ".2f", ">= 0.50", None)]
     lines = []
-    for label, group in (("1 process", [s for s in settings if s[1] == 1]),
-                         ("several processes", [s for s in settings if s[1] > 1])):
+    for group in ([s for s in settings if s[1] == 1], [s for s in settings if s[1] > 1]):
         if not group:
             continue
         best = max(group, key=lambda s: _over(collection, collection_speed.adapter_key(*s)) or 0.0)
@@ -136,7 +136,8 @@ def _collection_goal(collection: dict) -> list[str]:
         line = _ratio_line(f"(3) / (1), {best[0]} games, {best[1]} process{'es' if best[1] > 1 else ''}",
                            ratio, ".2f", ">= 0.50", ratio is not None and ratio >= 0.50)
         if best[1] > 1:
-            line += f"; against (1b), two cores' worth of the bare game: {_num(_over(collection, key, 'game_pair'), '.2f')}"
+            pair = _num(_over(collection, key, "game_pair"), ".2f")
+            line += f"; against (1b), two cores' worth of the bare game: {pair}"
         lines.append(line)
     return lines
 
@@ -176,7 +177,8 @@ def render_markdown(results: dict, machine: dict, *, profile: str, command: str,
         "|---|---:|---:|",
         f"| world (step + state + occupancy) | {_num(game.get('world_steps_per_s'))} "
         f"| {_num(game.get('world_us_per_step'), '.1f')} |",
-        f"| game (observe + step) | {_num(game.get('game_turns_per_s'))} | {_num(game.get('game_us_per_turn'), '.1f')} |",
+        f"| game (observe + step) | {_num(game.get('game_turns_per_s'))} "
+        f"| {_num(game.get('game_us_per_turn'), '.1f')} |",
         "",
         _ratio_line("game overhead over the world", game.get("overhead"), "+.1%", "<= +15%",
                     game.get("overhead") is not None and game.get("overhead") <= 0.15),

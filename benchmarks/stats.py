@@ -32,7 +32,7 @@ class Estimate:
     high: float
     n: int
 
-    def overlaps(self, other: "Estimate") -> bool:
+    def overlaps(self, other: Estimate) -> bool:
         """Whether the two intervals share a point (an empty estimate overlaps nothing)."""
         if self.n == 0 or other.n == 0:
             return False

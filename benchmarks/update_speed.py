@@ -42,7 +42,13 @@ from torch.nn import functional as F
 from torchrl.objectives import SoftUpdate
 
 from amtc.experiment.builders import (
-    make_agents, make_buffers, make_env, make_n_step, make_policies, make_relabeller, reads_maps,
+    make_agents,
+    make_buffers,
+    make_env,
+    make_n_step,
+    make_policies,
+    make_relabeller,
+    reads_maps,
 )
 from amtc.experiment.config import Config, load_config, preset_names
 from amtc.experiment.train import TURNS_PER_BATCH, store, update
@@ -64,7 +70,8 @@ def fill_buffers(config: Config, episodes: int) -> tuple[dict, dict[str, TD3Agen
     env = make_env(config)
     policy = CurriculumPolicy(make_policies(config, agents, explore=True), config.game.n_teachers)
     collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
-    assembler, relabeller, n_step = TrialAssembler(config.collector.num_envs), make_relabeller(config), make_n_step(config)
+    assembler = TrialAssembler(config.collector.num_envs)
+    relabeller, n_step = make_relabeller(config), make_n_step(config)
     done = 0
     try:
         for batch in collector:
@@ -189,12 +196,14 @@ def measure_preset(preset: str = "default", *, episodes: int = 16, repeats: int 
     for group in (STUDENT_GROUP, teacher_group(0)):
         if group not in agents:
             continue
-        trace = samplers.get("trace") if group == STUDENT_GROUP else None
-        plain = MinimalTD3(agents[group], buffers[group], buffers.get("trace") if group == STUDENT_GROUP else None)
-        runners = {"trainer": lambda n, a=agents[group]: update(a, samplers[group], n, trace),
-                   "minimal": lambda n: [plain.update() for _ in range(n)]}
+        student = group == STUDENT_GROUP
+        trace, trace_buffer = (samplers.get("trace"), buffers.get("trace")) if student else (None, None)
+        plain = MinimalTD3(agents[group], buffers[group], trace_buffer)
+        runners = {"trainer": lambda n, a=agents[group], s=samplers[group], t=trace: update(a, s, n, t),
+                   "minimal": lambda n, m=plain: [m.update() for _ in range(n)]}
         if reference_agents is not None:
-            runners["torchrl"] = lambda n, a=reference_agents[group]: update(a, buffers[group], n, buffers.get("trace") if group == STUDENT_GROUP else None)
+            runners["torchrl"] = (lambda n, a=reference_agents[group], b=buffers[group], t=trace_buffer:
+                                  update(a, b, n, t))
         for run in runners.values():
             run(steps)
         times = {name: [] for name in runners}

@@ -1,11 +1,11 @@
 import torch
 from tensordict.nn import TensorDictModuleBase
+from uniform_policy import uniform_curriculum_policy
 
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
-from uniform_policy import uniform_curriculum_policy
 
 GAME = dict(n_teachers=2, goals_per_teacher=1, teacher_steps=6, student_steps=5, layout="empty")
 

@@ -1,8 +1,8 @@
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
-
-import numpy as np
+from uniform_policy import uniform_curriculum_policy
 
 from amtc.experiment.builders import make_buffers, replay_bytes
 from amtc.experiment.config import load_config
@@ -10,7 +10,6 @@ from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
-from uniform_policy import uniform_curriculum_policy
 
 
 def collect_trials(curriculum="teachers", batches=4, **game):

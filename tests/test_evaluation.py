@@ -10,14 +10,21 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from amtc.envs import layouts
-from amtc.experiment.builders import make_eval_sets
-from amtc.experiment.config import load_config
-from amtc.experiment.evaluation import (HIT, MISS, EvalCase, EvalEnvPool, evaluate_student, make_eval_cases,
-                                       save_attempts_gif)
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import Box
 from amtc.envs.reachability import free_cells, is_reachable
 from amtc.envs.rendering import CAR, GOAL_FILL
+from amtc.experiment.builders import make_eval_sets
+from amtc.experiment.config import load_config
+from amtc.experiment.evaluation import (
+    HIT,
+    MISS,
+    EvalCase,
+    EvalEnvPool,
+    evaluate_student,
+    make_eval_cases,
+    save_attempts_gif,
+)
 
 # The quadrant x > 1, y > 1 sealed off by two walls of boxes: a pocket the car cannot enter.
 SEALED = (Box(0.5, 5.5, 1.0, 11.0), Box(5.5, 0.5, 11.0, 1.0))

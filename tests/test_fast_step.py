@@ -66,7 +66,8 @@ def run_both(agents, batches, bc_batches=None):
         for i, data in enumerate(batches):
             bc = bc_batches[i] if bc_batches is not None and agent.needs_bc_batch else None
             losses = agent.update(data, bc_batch=bc)
-            grads = [None if p.grad is None else p.grad.clone() for p in agent.critic_optimizer.param_groups[0]["params"]]
+            critic = agent.critic_optimizer.param_groups[0]["params"]
+            grads = [None if p.grad is None else p.grad.clone() for p in critic]
             params = [t.detach().clone() for t in agent.loss.state_dict().values()]
             steps.append((losses, grads, params))
         history.append(steps)

@@ -206,7 +206,8 @@ def test_invalid_observation_format_raises_value_error_naming_it(value):
 
 @pytest.mark.parametrize("n_teachers", [1, 3])
 def test_shared_spaces_are_equal_for_every_agent(n_teachers):
-    for observation_format, expected in [("shared", shared_space(n_teachers)), ("shared_flat", shared_flat_space(n_teachers))]:
+    formats = [("shared", shared_space(n_teachers)), ("shared_flat", shared_flat_space(n_teachers))]
+    for observation_format, expected in formats:
         game = teacher_student_v0.raw_env(n_teachers=n_teachers, **SMALL, observation_format=observation_format)
         agent_spaces = [game.observation_space(agent) for agent in game.possible_agents]
         assert all(space == expected for space in agent_spaces)

@@ -6,8 +6,17 @@ import json
 import pytest
 from PIL import Image
 
-from benchmarks.learning_speed import (AMTC, SB3, Point, first_reaching, main, markdown, ratio_line,
-                                       read_curve, summarise)
+from benchmarks.learning_speed import (
+    AMTC,
+    SB3,
+    Point,
+    first_reaching,
+    main,
+    markdown,
+    ratio_line,
+    read_curve,
+    summarise,
+)
 
 
 def curve(*points):

@@ -5,7 +5,20 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from amtc.learning.networks import LIGHT, MAP_SIZE, PAPER, ConvActor, ConvCritic, NetworkSpec, car_frame_features, goal_bearing_feature, max_pool_map, make_action_spec, make_actor, make_critic
+from amtc.learning.networks import (
+    LIGHT,
+    MAP_SIZE,
+    PAPER,
+    ConvActor,
+    ConvCritic,
+    NetworkSpec,
+    car_frame_features,
+    goal_bearing_feature,
+    make_action_spec,
+    make_actor,
+    make_critic,
+    max_pool_map,
+)
 
 LOW = torch.tensor([0.0, -0.6])
 HIGH = torch.tensor([1.0, 0.6])

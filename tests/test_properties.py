@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 
 from amtc import teacher_student_v0
 from amtc.envs.goal_reaching import GoalReachingEnv
-from amtc.envs.rules import reached, reached_all
 from amtc.envs.observations import teacher_space
+from amtc.envs.rules import reached, reached_all
 from amtc.envs.world import CarWorld
 
 numbers = st.one_of(

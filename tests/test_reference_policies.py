@@ -24,7 +24,8 @@ def test_turn_then_pursue_turns_tightly_towards_a_goal_far_off_the_heading_then_
     state[:, 7], state[:, 8] = 3.0 * torch.cos(angles), 3.0 * torch.sin(angles)
     action = POLICIES["turn-then-pursue"](TensorDict({"state": state}, [len(degrees)]))["action"]
     turning = degrees.abs() > 75
-    assert torch.allclose(action[turning], torch.stack([torch.full_like(angles, 0.4), 0.6 * torch.sign(angles)], 1)[turning])
+    turn = torch.stack([torch.full_like(angles, 0.4), 0.6 * torch.sign(angles)], 1)
+    assert torch.allclose(action[turning], turn[turning])
     pursuing = torch.stack([torch.ones_like(angles), (4.0 * angles).clamp(-0.6, 0.6)], 1)
     assert torch.allclose(action[~turning], pursuing[~turning], atol=1e-6)
     assert action[0].tolist() == [1.0, 0.0] and math.isclose(action[1, 1].item(), 0.6, rel_tol=1e-6)

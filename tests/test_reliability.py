@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import torch
 
+import amtc.experiment.files as files_module
+import amtc.experiment.train as train_module
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-import amtc.experiment.files as files_module
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train import train
-import amtc.experiment.train as train_module
 
 
 @pytest.mark.parametrize("override, message", [

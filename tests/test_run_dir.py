@@ -5,6 +5,7 @@ import errno
 import io
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -15,10 +16,24 @@ import torch
 import amtc.experiment.files as files_module
 import amtc.experiment.run_dir as run_dir_module
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import (METRIC_COLUMNS, TIME_COLUMNS, MetricsWriter, RunDir, RunExistsError, RunLock,
-                                     RunLockedError, metric_columns)
-from amtc.experiment.files import (ChecksumError, WriteError, atomic_torch_save, atomic_torch_save_checksummed,
-                                   atomic_write_bytes, verify_checksum)
+from amtc.experiment.files import (
+    ChecksumError,
+    WriteError,
+    atomic_torch_save,
+    atomic_torch_save_checksummed,
+    atomic_write_bytes,
+    verify_checksum,
+)
+from amtc.experiment.run_dir import (
+    METRIC_COLUMNS,
+    TIME_COLUMNS,
+    MetricsWriter,
+    RunDir,
+    RunExistsError,
+    RunLock,
+    RunLockedError,
+    metric_columns,
+)
 
 
 def _config(n_teachers=2):
@@ -169,7 +184,7 @@ def test_atomic_write_keeps_the_old_file_when_replace_fails(tmp_path, monkeypatc
 def test_atomic_torch_save_keeps_the_old_checkpoint_when_serialising_fails(tmp_path):
     path = tmp_path / "ckpt.pt"
     atomic_torch_save({"w": torch.ones(3)}, path)
-    with pytest.raises(Exception):
+    with pytest.raises((pickle.PicklingError, AttributeError, TypeError)):
         atomic_torch_save({"w": torch.zeros(3), "bad": lambda: None}, path)
     assert torch.equal(torch.load(path)["w"], torch.ones(3))
     assert os.listdir(tmp_path) == ["ckpt.pt"]
@@ -261,7 +276,8 @@ def test_temp_files_of_interrupted_writes_are_deleted_when_the_run_is_opened(tmp
     run = RunDir.create(path, _config())
     atomic_torch_save_checksummed({"episode": 1}, run.checkpoint_path(1))
     run.close()
-    stale = [run.checkpoints / ".episode_00000002.pt.k3j4h5g6.tmp", run.checkpoints / ".episode_00000002.pt.ab12cd34.tmp",
+    stale = [run.checkpoints / ".episode_00000002.pt.k3j4h5g6.tmp",
+             run.checkpoints / ".episode_00000002.pt.ab12cd34.tmp",
              run.checkpoints / "episode_00000002.pt.sha256", path / ".metrics.csv.x1y2z3w4.tmp"]
     for file in stale:
         file.write_bytes(b"x" * 1000)

@@ -293,7 +293,8 @@ def test_a_run_short_of_its_newest_checkpoint_or_its_budget_is_never_done(jobs):
 
     result = run_sweep([jobs[1]], exits_0_short, workers=1)
     assert not result.succeeded and [code for _, code in result.failed] == [0]
-    assert result.errors[jobs[1]].startswith("exit 0 short of the budget: metrics.csv ends at episode 10, 400 env steps")
+    assert result.errors[jobs[1]].startswith(
+        "exit 0 short of the budget: metrics.csv ends at episode 10, 400 env steps")
 
 
 def test_the_local_backend_reports_the_trainers_error_line(jobs, capsys):

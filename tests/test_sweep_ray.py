@@ -90,7 +90,8 @@ def test_killed_runs_are_retried_from_their_checkpoints_and_give_the_uninterrupt
                 worker = int(stat.read().rpartition(")")[2].split()[1])
             assert worker not in (1, os.getpid())
             os.kill(worker if job.seed == 0 else trainer, signal.SIGKILL)
-            while os.path.exists(f"/proc/{trainer}") and "Z" not in open(f"/proc/{trainer}/stat").read().split()[2]:
+            stat = Path(f"/proc/{trainer}/stat")
+            while stat.exists() and "Z" not in stat.read_text().split()[2]:
                 time.sleep(0.01)
             killed[job.seed] = len(rows(job.path))
         time.sleep(0.02)

@@ -471,7 +471,7 @@ def test_last_after_the_end_and_a_negative_seed_are_clear_errors():
     with pytest.raises(ValueError, match="seed must be None or a non-negative integer, got -1"):
         game.reset(seed=-1)
     game.reset(seed=0)
-    for agent in game.agent_iter():
+    for _ in game.agent_iter():
         _, _, terminated, truncated, _ = game.last()
         game.step(None if terminated or truncated else IDLE)
     with pytest.raises(RuntimeError, match="reset"):

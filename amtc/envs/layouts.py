@@ -7,8 +7,8 @@ boxes standing on the floor.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -46,7 +46,7 @@ class Box:
         dy = max(abs(y - self.y) - self.size_y / 2, 0.0)
         return float(np.hypot(dx, dy))
 
-    def gap_to(self, other: "Box") -> float:
+    def gap_to(self, other: Box) -> float:
         """Largest axis gap between two boxes (negative when they overlap)."""
         gx = abs(self.x - other.x) - (self.size_x + other.size_x) / 2
         gy = abs(self.y - other.y) - (self.size_y + other.size_y) / 2

@@ -7,7 +7,7 @@ white line to its front, so its heading reads at a glance; the goal is a shaded 
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont

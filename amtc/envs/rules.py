@@ -10,7 +10,7 @@ evaluation all decide it with :func:`reached`.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -31,14 +31,14 @@ import math
 import os
 import tempfile
 import weakref
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pybullet as p
 
-from amtc.envs import layouts
-from amtc.envs import raster
+from amtc.envs import layouts, raster
 from amtc.envs.car import Car, check_action, load_data_path
 from amtc.envs.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
 from amtc.envs.rendering import STUDENT_PATH, draw_top_down
@@ -489,7 +489,7 @@ class CarWorld:
     def __del__(self) -> None:
         try:
             self.close()
-        except Exception:
+        except Exception:  # noqa: BLE001 - a destructor must not raise (at interpreter exit PyBullet may be gone)
             pass
 
 

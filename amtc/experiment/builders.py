@@ -19,8 +19,8 @@ from amtc.envs.rules import has_teachers, teachers_learn
 from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalEnvPool, EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
-from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.n_step import NStep
+from amtc.learning.networks import PRESETS, NetworkSpec
 from amtc.learning.replay import make_buffer, packed_size
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv

@@ -12,9 +12,10 @@ A checkpoint also keeps the metrics rows written up to it, so that a resumed run
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import torch
 

@@ -24,7 +24,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from amtc.experiment.config import ConfigError, config_to_dict, key_descriptions, load_config, preset_names, resolve_device
+from amtc.experiment.config import (
+    ConfigError,
+    config_to_dict,
+    key_descriptions,
+    load_config,
+    preset_names,
+    resolve_device,
+)
 from amtc.experiment.files import UserError
 from amtc.experiment.run_dir import CHECKPOINT_DIR, TENSORBOARD_DIR, RunDir
 
@@ -75,7 +82,7 @@ class _TqdmHandler(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         try:
             tqdm.write(self.format(record), file=sys.stderr)
-        except Exception:
+        except Exception:  # noqa: BLE001 - logging's own contract: a handler reports, never raises
             self.handleError(record)
 
 

@@ -44,9 +44,10 @@ import textwrap
 import types
 import typing
 import warnings
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import yaml
 
@@ -60,16 +61,23 @@ CONFIG_VERSION = 1
 """Schema version this code reads and writes; bump it when keys change meaning."""
 
 def _presets_folder() -> Path:
+    """Where the presets are: the installed ``amtc.configs`` (a wheel holds ``amtc/configs/``, an
+    editable install maps it onto the checkout's ``configs/``), or, for the package imported from
+    a checkout without that mapping (``pytest`` in a checkout beside a ``pip install .``, as tox
+    and distribution packagers run it), the checkout's own ``configs/`` beside ``amtc/``."""
     spec = importlib.util.find_spec("amtc.configs")
     if spec is not None and spec.submodule_search_locations:
         return Path(next(iter(spec.submodule_search_locations)))
+    checkout = Path(__file__).resolve().parents[2] / "configs"
+    if (checkout / f"{DEFAULT_PRESET}.yaml").is_file():
+        return checkout
     raise ImportError("amtc.configs, the presets, is missing: reinstall amtc (pip install .)")
 
 
+DEFAULT_PRESET = "default"
+
 CONFIG_DIR = _presets_folder()
 """Folder of the named presets: ``configs/`` at the repository root, installed as ``amtc.configs``."""
-
-DEFAULT_PRESET = "default"
 
 LAYOUTS = ("random", "empty", "racetrack")
 DEVICES = ("auto", "cpu", "cuda")
@@ -289,7 +297,8 @@ class TD3Config(_Section):
     clip_targets: bool = False
     """clip each critic's TD target to the returns its sparse rewards allow (Config.target_ranges)."""
     student_n_step: int = 1
-    """1 (TD(0)), or n: the student learns from n-step returns of its attempts and their copies (amtc.learning.n_step)."""
+    """1 (TD(0)), or n: the student learns from n-step returns of its attempts and their copies
+    (amtc.learning.n_step)."""
 
     def _validate(self) -> None:
         self._require("gamma", 0 < self.gamma <= 1, "in (0, 1]")
@@ -347,8 +356,10 @@ class NetworkSection(_Section):
     def _validate(self) -> None:
         self._choice("preset", NETWORK_PRESETS)
         self._require("map_pool", self.map_pool is None or self.map_pool > 0, "null or a positive integer")
-        self._require("map_view", self.map_view is None or self.map_view in MAP_VIEWS, f"null or one of {', '.join(MAP_VIEWS)}")
-        self._require("crop", self.crop is None or (self.crop > 0 and self.crop % 2 == 1), "null or an odd positive integer")
+        self._require("map_view", self.map_view is None or self.map_view in MAP_VIEWS,
+                      f"null or one of {', '.join(MAP_VIEWS)}")
+        self._require("crop", self.crop is None or (self.crop > 0 and self.crop % 2 == 1),
+                      "null or an odd positive integer")
         if self.egocentric and self.car_frame is not True:
             raise ConfigError(f"network.egocentric needs network.car_frame: true (the car-frame features are what it "
                               f"keeps of the state), got network.car_frame: {self.car_frame}")
@@ -759,7 +770,7 @@ def read_config(path: str | Path) -> Config:
         raise ConfigError(f"{path}: {err}") from err
 
 
-def resolve_device(config: Config) -> "torch.device":
+def resolve_device(config: Config) -> torch.device:
     """The torch device of a run: ``auto`` is cuda when available, else cpu."""
     import torch
 

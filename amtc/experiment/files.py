@@ -10,8 +10,9 @@ from __future__ import annotations
 import hashlib
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 CHECKSUM_SUFFIX = ".sha256"
 """A checksummed file ``name`` has its SHA-256 in ``name.sha256``, in ``sha256sum`` format."""
@@ -155,7 +156,7 @@ def atomic_torch_save_checksummed(obj: Any, path: str | Path) -> None:
     path = Path(path)
     tmp = _write_temp(path, lambda f: torch.save(obj, f))
     try:
-        line = f"{sha256_of(tmp)}  {path.name}\n".encode("utf-8")
+        line = f"{sha256_of(tmp)}  {path.name}\n".encode()
         atomic_write_bytes(checksum_path(path), line)
     except BaseException:
         tmp.unlink(missing_ok=True)

@@ -24,9 +24,9 @@ import logging
 import os
 import re
 import weakref
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
-
+from typing import Any
 
 from amtc.experiment.config import Config, ConfigError, read_config, save_config
 from amtc.experiment.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, write_error
@@ -392,7 +392,7 @@ class RunDir:
         return True
 
     @classmethod
-    def create(cls, path: str | Path, config: Config) -> "RunDir":
+    def create(cls, path: str | Path, config: Config) -> RunDir:
         """Make a new run folder, lock it and save ``config`` in it; refuse a folder that holds a run.
 
         The check is made again under the lock, so two runs started at once on one folder cannot
@@ -418,7 +418,7 @@ class RunDir:
             raise
 
     @classmethod
-    def open(cls, path: str | Path, read_only: bool = False) -> "RunDir":
+    def open(cls, path: str | Path, read_only: bool = False) -> RunDir:
         """Open an existing run folder with the config saved in it (``read_only``: see the class).
 
         Opened for writing, the folder is locked and the temp files of writes a crash cut short
@@ -445,7 +445,7 @@ class RunDir:
         if self._lock is not None:
             self._lock.release()
 
-    def __enter__(self) -> "RunDir":
+    def __enter__(self) -> RunDir:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -33,11 +33,27 @@ from tqdm import tqdm
 
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE
 from amtc.experiment.builders import (
-    EVAL_SET_TITLES, check_replay_memory, evaluate, make_agents, make_buffers, make_env, make_eval_pool,
-    make_eval_sets, make_n_step, make_policies, make_relabeller, reads_maps,
+    EVAL_SET_TITLES,
+    check_replay_memory,
+    evaluate,
+    make_agents,
+    make_buffers,
+    make_env,
+    make_eval_pool,
+    make_eval_sets,
+    make_n_step,
+    make_policies,
+    make_relabeller,
+    reads_maps,
 )
-from amtc.experiment.checkpoint import (CheckpointError, LoadedCheckpoint, check_same_config, load_checkpoint,
-                                        save_checkpoint, set_aside)
+from amtc.experiment.checkpoint import (
+    CheckpointError,
+    LoadedCheckpoint,
+    check_same_config,
+    load_checkpoint,
+    save_checkpoint,
+    set_aside,
+)
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState

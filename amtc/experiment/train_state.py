@@ -14,7 +14,6 @@ from amtc.envs.rules import has_teachers
 from amtc.experiment.evaluation import EvalResult
 from amtc.learning.trials import Trial
 
-
 PHASES = ("collect", "store", "update", "eval", "checkpoint")
 """The parts of the training loop whose wall time a run records (``<phase>_time`` columns):
 collecting a batch, cutting it into trials and storing them (relabelled copies and n-step rows
@@ -61,7 +60,7 @@ class TrainState:
         return state
 
     @classmethod
-    def from_state_dict(cls, state: dict) -> "TrainState":
+    def from_state_dict(cls, state: dict) -> TrainState:
         state = dict(state)
         state.setdefault("phase_times", dict.fromkeys(PHASES, 0.0))  # checkpoints from before the split
         restored = cls(**state)
@@ -80,7 +79,8 @@ class TrainState:
     def time_split(self) -> str:
         """One line: the seconds of each phase and their share of the run's wall time."""
         total = max(self.wall_time, 1e-9)
-        parts = [f"{phase} {seconds:.1f} s ({100 * seconds / total:.0f}%)" for phase, seconds in self.phase_times.items()]
+        parts = [f"{phase} {seconds:.1f} s ({100 * seconds / total:.0f}%)"
+                 for phase, seconds in self.phase_times.items()]
         rest = self.wall_time - sum(self.phase_times.values())
         return f"{self.wall_time:.1f} s: " + ", ".join(parts) + f", other {rest:.1f} s ({100 * rest / total:.0f}%)"
 

@@ -62,7 +62,8 @@ class NStep:
         index, valid = self._window(steps, length)
         goals = copies["state"][:, GOAL]
         positions = attempt["next", "state"][:, :2][index]
-        terminal = torch.from_numpy(reached_all(positions.numpy(), goals.numpy()[:, None, :], self.success_radius)) & valid
+        reached = reached_all(positions.numpy(), goals.numpy()[:, None, :], self.success_radius)
+        terminal = torch.from_numpy(reached) & valid
         rewards = torch.where(terminal, self.success_reward, self.failure_reward)
         return self._combine(attempt, copies, steps, rewards, terminal, valid, goals=goals)
 

@@ -200,7 +200,8 @@ def load_buffer_state_dict(buffer: TensorDictReplayBuffer, state: dict) -> None:
 
         def pad(value) -> torch.Tensor:
             tensor = _unpack_binary(value)
-            if packing and tensor.dtype == torch.uint8 and tensor.ndim == 4 and tensor.shape[-2:] == (MAP_PIXELS, MAP_PIXELS):
+            maps = tensor.dtype == torch.uint8 and tensor.ndim == 4
+            if packing and maps and tensor.shape[-2:] == (MAP_PIXELS, MAP_PIXELS):
                 tensor = pack_maps(tensor)
             full = torch.zeros((size, *tensor.shape[1:]), dtype=tensor.dtype)
             full[: tensor.shape[0]] = tensor

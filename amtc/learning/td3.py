@@ -263,7 +263,10 @@ class TD3Agent:
         if not actor_step:
             return losses
 
-        loss_actor = self.bound_losses.actor_loss(prepared) if self.bound_losses is not None else self.loss.actor_loss(batch)[0]
+        if self.bound_losses is not None:
+            loss_actor = self.bound_losses.actor_loss(prepared)
+        else:
+            loss_actor, _ = self.loss.actor_loss(batch)
         total = loss_actor
         if self._uses_bc():
             bc_data = batch if self.bc_loss.target == "policy" else _on(bc_batch, self.device)

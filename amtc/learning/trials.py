@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict
+
 from amtc.envs.rules import TEACHER_PHASE
 
 

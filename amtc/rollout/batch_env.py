@@ -31,6 +31,7 @@ from amtc.envs.rules import CURRICULA, NO_CURRICULUM, TEACHERS
 from amtc.rollout.rows import row_spec, slice_views, stack_rows, view_arrays, view_bytes
 from amtc.rollout.shards import NEXT_TRIAL, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory
 
+
 class TeacherStudentBatchEnv(EnvBase):
     """``num_games`` teacher-student games as one TorchRL env of batch size ``[num_games]``.
 

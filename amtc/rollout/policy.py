@@ -8,7 +8,7 @@ agent serves every game.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -82,7 +82,9 @@ class CurriculumPolicy(TensorDictModuleBase):
             state, occupancy = state.index_select(0, rows), occupancy.index_select(0, rows)
         if state.device != self.device:
             state, occupancy = state.to(self.device), occupancy.to(self.device)
-        is_init = tensordict["is_init"].index_select(0, rows).to(self.device) if "is_init" in tensordict.keys() else None
+        is_init = None
+        if "is_init" in tensordict.keys():
+            is_init = tensordict["is_init"].index_select(0, rows).to(self.device)
         memory = self.memory.setdefault(group, {})
         local_rows = rows.to(self.device)
         policy = self.policies[group]
