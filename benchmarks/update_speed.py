@@ -41,6 +41,7 @@ from torch import nn
 from torch.nn import functional as F
 from torchrl.objectives import SoftUpdate
 
+from amtc.envs.raster import MAP_PIXELS
 from amtc.experiment.builders import (
     make_agents,
     make_buffers,
@@ -101,7 +102,7 @@ class PlainRows:
         if self.packed:
             for key in MAP_KEYS:
                 if key in rows:
-                    rows[key] = unpack_maps(rows[key], 75, 75)
+                    rows[key] = unpack_maps(rows[key], MAP_PIXELS, MAP_PIXELS)
         return rows
 
 

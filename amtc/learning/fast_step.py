@@ -70,7 +70,7 @@ class BoundTD3Losses:
         self.loss, self.bc_loss = loss, bc_loss
         self.actor, self.critic = actor, critic
         actor_parameters = {name for name, _ in actor.named_parameters()}
-        self._target_actor = _leaves(loss.target_actor_network_params, keep=actor_parameters)
+        self._target_actor = dict(_leaves(loss.target_actor_network_params, keep=actor_parameters))
         self._critics = _leaves(loss.qvalue_network_params)
         self._target_critics = _leaves(loss.target_qvalue_network_params)
         self.num_critics = loss.num_qvalue_nets
@@ -98,8 +98,7 @@ class BoundTD3Losses:
         action = batch.get(loss.tensor_keys.action)
         noise = (torch.randn_like(action) * loss.policy_noise).clamp(-loss.noise_clip, loss.noise_clip)
         with torch.no_grad():
-            target_actor = dict(self._target_actor)
-            next_action = (self.actor.act(prepared.next_inputs, target_actor) + noise).clamp(
+            next_action = (self.actor.act(prepared.next_inputs, self._target_actor) + noise).clamp(
                 loss.min_action, loss.max_action)
             next_q = torch.stack([self.critic.value(prepared.next_inputs, next_action, params)
                                   for params in self._split(self._target_critics)]).squeeze(-1)

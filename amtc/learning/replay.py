@@ -75,15 +75,17 @@ def packs_maps(buffer: TensorDictReplayBuffer) -> bool:
     return any(isinstance(transform, PackedMaps) for transform in buffer.transform)
 
 
-def without_maps(transitions: TensorDict) -> TensorDict:
-    """``transitions`` with every map (``occupancy``, and ``next.occupancy`` where present)
-    replaced by zeros of shape (C, 1, 1): for networks that read no map (``map_view: none``), a
-    student transition then takes about 100 bytes in replay instead of 34 KB."""
-    stripped = transitions.clone(recurse=False)
-    for key in ("occupancy", ("next", "occupancy")):
-        if key in transitions.keys(include_nested=True):
-            maps = transitions.get(key)
-            stripped.set(key, torch.zeros(*maps.shape[:-2], 1, 1, dtype=maps.dtype))
+def without_maps(rows: TensorDict) -> TensorDict:
+    """``rows`` with every map (each ``occupancy`` entry, at any depth) replaced by zeros of shape
+    (C, 1, 1), in a new TensorDict (``rows`` is left as it is): for networks that read no map
+    (``map_view: none``), a student transition then takes about 100 bytes in replay instead of
+    34 KB, and collected rows carry no maps through the trials."""
+    keys = [key for key in rows.keys(include_nested=True, leaves_only=True)
+            if (key if isinstance(key, str) else key[-1]) == "occupancy"]
+    stripped = rows.exclude(*keys)
+    for key in keys:
+        maps = rows.get(key)
+        stripped.set(key, maps.new_zeros((*maps.shape[:-2], 1, 1)))
     return stripped
 
 

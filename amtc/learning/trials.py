@@ -24,6 +24,7 @@ import torch
 from tensordict import TensorDict
 
 from amtc.envs.rules import TEACHER_PHASE
+from amtc.learning.replay import without_maps
 
 
 @dataclass
@@ -118,25 +119,13 @@ def split_trial(rows: TensorDict) -> Trial:
     return Trial(teacher, student, trace, record)
 
 
-def strip_maps(rows: TensorDict) -> TensorDict:
-    """``rows`` with every map (each ``occupancy`` entry) replaced by zeros of shape (C, 1, 1), as
-    :func:`amtc.learning.replay.without_maps` stores them for networks that read no map."""
-    keys = [key for key in rows.keys(include_nested=True, leaves_only=True)
-            if (key if isinstance(key, str) else key[-1]) == "occupancy"]
-    stripped = rows.exclude(*keys)
-    for key in keys:
-        maps = rows.get(key)
-        stripped.set(key, maps.new_zeros((*maps.shape[:-2], 1, 1)))
-    return stripped
-
-
 class TrialAssembler:
     """Cuts the collector's [games, time] batches into complete trials, game by game.
 
     Rows of a trial still in progress are kept as copied chunks and joined once, when the trial
     ends (joining them at every batch would copy a long trial's maps over and over). With
     ``keep_maps`` False (networks that read no map) the maps are dropped as the batch comes in
-    (:func:`strip_maps`), so they are never copied; what is stored is the same.
+    (:func:`amtc.learning.replay.without_maps`), so they are never copied; what is stored is the same.
     """
 
     def __init__(self, num_games: int, keep_maps: bool = True):
@@ -148,7 +137,7 @@ class TrialAssembler:
         if batch.ndim != 2 or batch.shape[0] != len(self._pending):
             raise ValueError(f"expected a batch [{len(self._pending)}, time], got {tuple(batch.shape)}")
         if not self.keep_maps:
-            batch = strip_maps(batch)
+            batch = without_maps(batch)
         trials = []
         for game in range(batch.shape[0]):
             rows = batch[game]
@@ -170,5 +159,5 @@ class TrialAssembler:
     def load_state_dict(self, state: dict) -> None:
         if len(state["pending"]) != len(self._pending):
             raise ValueError(f"saved assembler has {len(state['pending'])} games, this one {len(self._pending)}")
-        keep = (lambda chunk: chunk.clone()) if self.keep_maps else strip_maps
+        keep = (lambda chunk: chunk.clone()) if self.keep_maps else without_maps
         self._pending = [[keep(chunk) for chunk in chunks] for chunks in state["pending"]]
