@@ -9,7 +9,9 @@ importing only those above it in this list:
 - :mod:`amtc.experiment`: config and presets, builders, the training loop, evaluation, the run
   folder and the command lines.
 
-``from amtc import teacher_student_v0`` is the PettingZoo game (imported on first use).
+``from amtc import teacher_student_v0`` is the PettingZoo game, and ``amtc.pretrained("default")``
+a trained student shipped with the package (:mod:`amtc.experiment.pretrained`); both are imported
+on first use.
 """
 
 import importlib
@@ -24,4 +26,6 @@ gymnasium.register(id="amtc/GoalReaching-v0", entry_point="amtc.envs.goal_reachi
 def __getattr__(name: str):
     if name == "teacher_student_v0":
         return importlib.import_module("amtc.envs.teacher_student_v0")
+    if name == "pretrained":
+        return importlib.import_module("amtc.experiment.pretrained").pretrained
     raise AttributeError(f"module 'amtc' has no attribute {name!r}")

@@ -1,0 +1,1 @@
+"""Benchmarks by purpose: ``speed`` (how fast), ``learning`` (how well a student learns), ``study`` (sweeps)."""

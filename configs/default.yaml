@@ -29,6 +29,8 @@ eval:
   every_episodes: 40
   train_goals: 50
   racetrack_goals: 20
+  test_goals: 50
+  test_racetrack_goals: 20
   max_steps: 90
   max_goal_distance: 5.0
 log:

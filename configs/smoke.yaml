@@ -18,6 +18,8 @@ eval:
   every_episodes: 1
   train_goals: 4
   racetrack_goals: 2
+  test_goals: 2
+  test_racetrack_goals: 1
   max_steps: 30
 log:
   checkpoint_every_episodes: 1

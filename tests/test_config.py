@@ -134,6 +134,11 @@ def test_overrides_win_over_the_preset_and_keep_its_other_keys():
         ("network.car_frame=yes", "network.car_frame"),
         ("network.goal_bearing=1", "network.goal_bearing"),
         ("eval.max_goal_distance=1.5", "eval.max_goal_distance"),
+        ("eval.test_goals=-1", "eval.test_goals"),
+        ("eval.test_racetrack_goals=-5", "eval.test_racetrack_goals"),
+        ("eval.test_seed=-1", "eval.test_seed"),
+        ("eval.test_seed=12345", "eval.test_seed"),
+        ("eval.test_seed=12346", "eval.test_seed"),
         ("device=tpu", "device"),
         ("episodes=0", "episodes"),
         ("game.n_teachers=null", "game.n_teachers"),
@@ -147,6 +152,14 @@ def test_bad_override_values_name_the_key(override, key):
         load_config("smoke", [override])
 
 
+def test_a_test_seed_next_to_the_held_out_seed_is_refused_unless_there_is_no_test_set():
+    with pytest.raises(ConfigError, match="eval.test_seed .* eval.seed"):
+        load_config("smoke", ["eval.seed=100", "eval.test_seed=99"])
+    off = load_config("smoke", ["eval.test_seed=12345", "eval.test_goals=0", "eval.test_racetrack_goals=0"])
+    assert off.eval.test_seed == off.eval.seed
+    assert (load_config("default").eval.test_goals, load_config("default").eval.test_racetrack_goals) == (50, 20)
+
+
 def test_cross_field_errors_name_both_keys():
     with pytest.raises(ConfigError, match="network.egocentric needs network.car_frame"):
         load_config("smoke", ["network.egocentric=true", "network.car_frame=null"])
@@ -157,6 +170,31 @@ def test_cross_field_errors_name_both_keys():
     assert load_config("1-teacher", ["game.curriculum=none", "bc.weight=0"]).game.curriculum == "none"
     with pytest.raises(ConfigError, match="network.conv_channels has 2.*network.kernels has 3"):
         load_config("smoke", ["network.conv_channels=[8,16]", "network.kernels=[3,3,3]"])
+
+
+NO_CURRICULUM = ["game.curriculum=none", "bc.weight=0"]
+
+
+@pytest.mark.parametrize("curriculum", ["teachers", "random"])
+def test_goal_distance_is_refused_when_teachers_set_the_goals(curriculum):
+    with pytest.raises(ConfigError, match="game.goal_distance must be null unless curriculum is none"):
+        load_config("smoke", [f"game.curriculum={curriculum}", "bc.target=trace", "game.goal_distance=[2.0,5.0]"])
+
+
+@pytest.mark.parametrize("value", ["[1.0,5.0]", "[5.0,2.0]", "[2.0]", "[2.0,.inf]"])
+def test_bad_goal_distances_are_config_errors_naming_the_key(value):
+    with pytest.raises(ConfigError, match="game.goal_distance"):
+        load_config("smoke", [*NO_CURRICULUM, f"game.goal_distance={value}"])
+
+
+def test_goal_distance_reaches_the_no_curriculum_goal_env():
+    from amtc.experiment.builders import game_kwargs
+    from amtc.rollout.shards import no_curriculum_kwargs
+
+    config = load_config("smoke", [*NO_CURRICULUM, "game.goal_distance=[2.0,5.0]"])
+    assert config.game.goal_distance == (2.0, 5.0)
+    assert no_curriculum_kwargs(game_kwargs(config))[1]["goal_distance"] == (2.0, 5.0)
+    assert "goal_distance" not in game_kwargs(load_config("smoke", NO_CURRICULUM))
 
 
 @pytest.mark.parametrize(

@@ -14,9 +14,15 @@ import numpy as np
 import pytest
 import torch
 from PIL import Image
+from tensordict import TensorDict
 
+from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.rendering import OBSTACLE, to_pixels
-from amtc.experiment.cli import evaluate_main, setup_logging
+from amtc.experiment.builders import make_eval_sets
+from amtc.experiment.cli import evaluate_main, load_student, setup_logging
+from amtc.experiment.files import UserError
+from amtc.experiment.pretrained import export_student, pretrained
+from amtc.experiment.run_dir import RunDir
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -120,6 +126,9 @@ def test_evaluate_prints_the_last_metrics_row_with_the_runs_thread_count(smoke, 
     assert track[2:4] == [f"{float(row['racetrack_success_rate']):.3f}",
                           f"{float(row['racetrack_final_distance']):.2f}"]
     assert "| train |" not in out
+    for name, prefix in (("test", "test_"), ("test racetrack", "test_racetrack_")):
+        assert table_row(out, name)[2:4] == [f"{float(row[prefix + 'success_rate']):.3f}",
+                                             f"{float(row[prefix + 'final_distance']):.2f}"]
 
 
 def test_evaluate_writes_nothing_in_a_read_only_copy_of_a_run(smoke, tmp_path, capsys):
@@ -238,3 +247,35 @@ def test_layout_options_are_checked(smoke, tmp_path, capsys, args, message):
     assert evaluate_main([str(smoke[0]), *(a.format(layout=layout) for a in args)]) == 2
     assert message in capsys.readouterr().err
 
+
+
+
+# A run's student, exported as a pretrained one ----------------------------------------------------
+
+
+def test_an_exported_student_acts_as_the_checkpoint_and_records_its_run(smoke, tmp_path):
+    run, _ = smoke
+    export_student(run, "smoke-student", commit="abc123", command="python -m amtc.train --config smoke",
+                   folder=tmp_path)
+    student = pretrained("smoke-student", folder=tmp_path)
+    row = last_row(run)
+    assert student.info["commit"] == "abc123" and student.info["episode"] == int(row["episode"])
+    assert student.held_out_success == float(row["success_rate"])
+    assert student.info["success"]["racetrack"] == float(row["racetrack_success_rate"])
+    checkpoint_size = min(path.stat().st_size for path in (run / "checkpoints").glob("*.pt"))
+    assert (tmp_path / "smoke-student.pt").stat().st_size < checkpoint_size / 5, "the actor alone"
+
+    checkpoint, _ = load_student(RunDir.open(run, read_only=True), torch.device("cpu"))
+    case = make_eval_sets(student.config)["train"][0]
+    env = GoalReachingEnv(layout=student.config.game.layout, max_steps=5)
+    observation, _ = env.reset(seed=0, options={"layout": case.layout, "pose": case.start, "goal": case.goal})
+    env.close()
+    batch = TensorDict({key: torch.from_numpy(value[None]) for key, value in observation.items()}, batch_size=[1])
+    expected = checkpoint.actor(batch).get("action")[0].detach().numpy()
+    np.testing.assert_array_equal(student(observation), expected)
+    np.testing.assert_array_equal(student({key: value[None] for key, value in observation.items()}), expected[None])
+
+    with pytest.raises(UserError, match="no pretrained student 'missing'.*smoke-student"):
+        pretrained("missing", folder=tmp_path)
+    with pytest.raises(UserError, match="name"):
+        export_student(run, "../elsewhere", commit="abc123", command="-", folder=tmp_path)

@@ -1,5 +1,6 @@
 """Held-out evaluation: seeded reachable cases, per-attempt rates, batching, GIFs."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -144,10 +145,12 @@ def test_results_do_not_depend_on_num_envs():
     np.testing.assert_array_equal(one.attempt_steps, three.attempt_steps)
 
 
-def test_envs_kept_in_a_pool_give_what_fresh_envs_give():
+@pytest.mark.parametrize("maps", [True, False])
+def test_envs_kept_in_a_pool_give_what_fresh_envs_give(maps):
+    """Also without maps: a student that reads the state alone does the same in envs that draw none."""
     sets = {layout: make_eval_cases(layout, 4, seed=9, max_distance=6.0) for layout in ("random", "racetrack", "empty")}
     fresh = {name: evaluate_student(steer_to_goal, cases, max_steps=60, num_envs=2) for name, cases in sets.items()}
-    pool = EvalEnvPool(2, max_steps=60, success_radius=1.0)
+    pool = EvalEnvPool(2, max_steps=60, success_radius=1.0, maps=maps)
     try:
         for _ in range(2):
             for name, cases in sets.items():
@@ -214,6 +217,22 @@ def test_a_runs_held_out_sets_follow_its_config_and_are_the_same_every_time():
     assert all(2.0 <= case.distance <= config.eval.max_goal_distance for case in sets["train"])
     again = make_eval_sets(config)
     assert [(c.start, c.goal) for c in sets["train"]] == [(c.start, c.goal) for c in again["train"]]
+
+
+def test_the_test_sets_are_drawn_like_the_held_out_ones_from_their_own_seed():
+    config = load_config("default")
+    sets = make_eval_sets(config, test=True)
+    assert list(sets) == ["train", "racetrack", "test", "test_racetrack"]
+    assert sets["train"] == make_eval_sets(config)["train"] and "test" not in make_eval_sets(config)
+    assert len(sets["test"]) == config.eval.test_goals
+    assert len(sets["test_racetrack"]) == config.eval.test_racetrack_goals
+    assert all(case.layout == layouts.racetrack() for case in sets["test_racetrack"])
+    assert all(case.layout == () for case in sets["test"])
+    assert all(2.0 <= case.distance <= config.eval.max_goal_distance for case in sets["test"])
+    held_out = {(case.start, case.goal) for name in ("train", "racetrack") for case in sets[name]}
+    assert not held_out & {(case.start, case.goal) for name in ("test", "test_racetrack") for case in sets[name]}
+    off = dataclasses.replace(config, eval=dataclasses.replace(config.eval, test_goals=0, test_racetrack_goals=0))
+    assert list(make_eval_sets(off, test=True)) == ["train", "racetrack"]
 
 
 def test_gif_of_attempts_is_written_with_many_frames(tmp_path):

@@ -1,3 +1,5 @@
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -93,3 +95,63 @@ def test_stepping_a_finished_episode_raises():
     with pytest.raises(RuntimeError, match="reset"):
         env.step([0.0, 0.0])
     env.close()
+
+
+def test_without_maps_the_env_gives_the_same_states_and_zero_maps():
+    drawn, blank = GoalReachingEnv(layout="random"), GoalReachingEnv(layout="random", maps=False)
+    check_env(blank)
+    rng = np.random.default_rng(0)
+    (a, _), (b, _) = drawn.reset(seed=4), blank.reset(seed=4)
+    for action in rng.uniform([0, -0.6], [1, 0.6], size=(30, 2)):
+        assert np.array_equal(a["state"], b["state"]) and a["occupancy"].any() and not b["occupancy"].any()
+        (a, ra, ta, _, _), (b, rb, tb, _, _) = drawn.step(action), blank.step(action)
+        assert (ra, ta) == (rb, tb)
+    drawn.close()
+    blank.close()
+
+
+def _goals(env, seeds):
+    """The goals of resets with these seeds (None: the next reset, no new seed)."""
+    return [(env.reset(seed=seed), env.goal)[1] for seed in seeds]
+
+
+SEEDS = (5, None, None, None)
+PINNED = {
+    "empty": [(-4.283972398237, -8.921385952367), (-9.024845785457, 9.983522301301),
+              (9.483723865185, 7.953552162171), (3.533787036621, -8.783945740839)],
+    "random": [(9.483723865185, 7.953552162171), (0.067279311073, -1.266658956487),
+               (9.020459623916, -2.011494768424), (2.250356083306, 8.820019504852)],
+}
+"""The goals GoalReaching-v0 drew before ``goal_distance`` existed (seed 5, then three resets)."""
+
+
+@pytest.mark.parametrize("layout", ["empty", "random"])
+def test_goal_distance_none_draws_the_goals_drawn_without_it(layout):
+    absent = _goals(GoalReachingEnv(layout=layout, maps=False), SEEDS)
+    given = _goals(GoalReachingEnv(layout=layout, maps=False, goal_distance=None), SEEDS)
+    assert absent == given
+    assert np.allclose(absent, PINNED[layout], rtol=0, atol=1e-11)
+
+
+@pytest.mark.parametrize("layout", ["empty", "random"])
+def test_goal_distance_draws_free_reachable_goals_that_far_from_the_start(layout):
+    from amtc.envs.reachability import is_reachable
+
+    env = GoalReachingEnv(layout=layout, maps=False, goal_distance=(2.0, 5.0))
+    for seed in (0, *[None] * 24):
+        _, info = env.reset(seed=seed)
+        start = env.world.position
+        assert 2.0 <= math.dist(start, env.goal) <= 5.0
+        assert env.world.clearance(*env.goal) >= env.goal_margin
+        assert is_reachable(env.world.layout, start, env.goal)
+        assert info["distance"] == pytest.approx(math.dist(start, env.goal))
+    again = GoalReachingEnv(layout=layout, maps=False, goal_distance=(2.0, 5.0))
+    assert _goals(again, SEEDS) == _goals(env, SEEDS)
+    env.close()
+
+
+@pytest.mark.parametrize("value", [(0.5, 3.0), (1.0, 3.0), (3.0, 2.0), (3.0, 3.0), (2.0, math.inf),
+                                   (2.0,), (1.0, 2.0, 3.0), "near", 4.0, (2.0, "x")])
+def test_bad_goal_distances_are_refused_by_name(value):
+    with pytest.raises(ValueError, match="goal_distance"):
+        GoalReachingEnv(layout="empty", goal_distance=value)

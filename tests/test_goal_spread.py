@@ -1,4 +1,4 @@
-from benchmarks.goal_spread import SETTINGS, spread
+from benchmarks.learning.goal_spread import SETTINGS, spread
 
 
 def test_correlated_exploration_spreads_the_teachers_goals_wider_than_iid_noise():

@@ -1,4 +1,4 @@
-"""benchmarks.learning_speed: the threshold and ratio figures, and a short real run of the harness."""
+"""benchmarks.learning.learning_speed: the threshold and ratio figures, and a short real run of the harness."""
 
 import csv
 import json
@@ -6,7 +6,7 @@ import json
 import pytest
 from PIL import Image
 
-from benchmarks.learning_speed import (
+from benchmarks.learning.learning_speed import (
     AMTC,
     SB3,
     Point,

@@ -1,5 +1,5 @@
-"""The package as users get it: the presets resolve from a wheel, an editable install and a bare
-checkout alike, and the console commands are installed."""
+"""The package as users get it: the presets and the pretrained students resolve from a wheel, an
+editable install and a bare checkout alike, and the console commands are installed."""
 
 import shutil
 import site
@@ -42,6 +42,8 @@ def test_the_wheel_ships_every_preset_and_every_layer(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     presets = {f"amtc/configs/{path.name}" for path in (REPO / "configs").glob("*.yaml")}
     assert presets and presets <= names, sorted(presets - names)
+    students = {f"amtc/students/{path.name}" for path in (REPO / "amtc" / "students").iterdir()}
+    assert {"amtc/students/default.pt", "amtc/students/default.yaml"} <= students <= names, sorted(students - names)
     for layer in ("envs", "rollout", "learning", "experiment"):
         modules = {f"amtc/{layer}/{path.name}" for path in (REPO / "amtc" / layer).glob("*.py")}
         assert modules <= names, sorted(modules - names)
@@ -53,6 +55,12 @@ def test_presets_resolve_from_an_installed_wheel(wheel, tmp_path):
                              str(wheel)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     assert presets_folder([target], cwd=tmp_path) == target / "amtc" / "configs"
+    show_student = ("import sys; sys.path[:0] = sys.argv[1:]; from amtc.experiment.pretrained import pretrained; "
+                    "print(pretrained('default').info['episode'])")
+    result = subprocess.run([sys.executable, "-S", "-c", show_student, str(target), *site.getsitepackages()],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.split()[-1] == "720"
 
 
 def test_presets_resolve_from_a_bare_checkout(tmp_path):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from amtc.experiment.run_dir import metric_columns
-from benchmarks.plot import FIGURES, by_condition, curve, find_runs, main, make_report
-from benchmarks.stats import bootstrap_ci
+from benchmarks.study.intervals import interval
+from benchmarks.study.plot import FIGURES, by_condition, curve, find_runs, main, make_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 SEPARATED = {"1-teacher": [0.78, 0.80, 0.82], "no-curriculum": [0.08, 0.10, 0.12]}
@@ -32,8 +32,8 @@ def make_sweep(folder, finals_by_condition):
     for preset, finals in finals_by_condition.items():
         for seed, final in enumerate(finals):
             write_metrics(folder / preset / f"seed{seed}" / "metrics.csv", final, seed)
-    record = {"commands": ["python -m benchmarks.sweep --out X --env-steps 4000"], "scale": "cpu",
-              "overrides": ["game.teacher_steps=20"], "env_steps": 4000, "presets": list(finals_by_condition),
+    record = {"commands": ["python -m benchmarks.study.sweep --out X --env-steps 4000"], "base": None,
+              "overrides": ["game.teacher_steps=20"], "env_steps": 4000, "conditions": list(finals_by_condition),
               "seeds": [0, 1, 2]}
     (folder / "sweep.json").write_text(json.dumps(record))
     return folder
@@ -48,15 +48,15 @@ def test_report_writes_the_pngs_and_a_summary_that_says_the_conditions_separated
         assert data.startswith(PNG_MAGIC) and len(data) > 10_000
     assert out / "summary.md" in written
     summary = (out / "summary.md").read_text()
-    one = bootstrap_ci(SEPARATED["1-teacher"], resamples=2000)
+    one = interval(SEPARATED["1-teacher"], "mean", resamples=2000)
     row = next(line for line in summary.splitlines() if line.startswith("| 1-teacher |"))
     cells = [cell.strip() for cell in row.split("|")[1:-1]]
     assert cells[1] == "3 (0,1,2)"
-    assert cells[2] == f"{one.mean:.2f} [{one.low:.2f}, {one.high:.2f}]"
+    assert cells[2] == f"{one.value:.2f} [{one.low:.2f}, {one.high:.2f}]"
     assert cells[3].startswith("0.40 [")
     assert cells[4] == "4,037" and cells[5] == "40.0" and cells[6] == "4.0"
     assert "4,000 environment steps per run" in summary
-    assert "python -m benchmarks.sweep --out X --env-steps 4000" in summary
+    assert "python -m benchmarks.study.sweep --out X --env-steps 4000" in summary
     assert "At this budget the conditions separated:" in summary
     assert "did not separate" not in summary
     assert "Not yet at the budget" not in summary

@@ -2,7 +2,7 @@ import math
 
 from amtc.envs.layouts import EMPTY
 from amtc.experiment.evaluation import EvalCase
-from benchmarks.reachable_goals import reachable
+from benchmarks.learning.reachable_goals import reachable
 
 
 def case(bearing_degrees, distance, yaw=0.3):
@@ -17,7 +17,7 @@ def test_pursuit_reaches_a_goal_ahead_a_turn_reaches_one_behind_and_time_bounds_
 
 
 def test_margins_count_the_turns_that_reach_a_goal_behind_and_the_fewest_steps_they_need():
-    from benchmarks.reachable_goals import family, margins
+    from benchmarks.learning.reachable_goals import family, margins
 
     behind = case(170, 2.5)
     ((count, fewest),) = margins([behind], max_steps=90, success_radius=1.0)

@@ -1,4 +1,4 @@
-from benchmarks.reference_policies import measure
+from benchmarks.learning.reference_policies import measure
 
 
 def test_default_held_out_goals_are_reachable_by_pursuit_and_not_by_driving_straight():
@@ -15,7 +15,7 @@ def test_turn_then_pursue_turns_tightly_towards_a_goal_far_off_the_heading_then_
     import torch
     from tensordict import TensorDict
 
-    from benchmarks.reference_policies import POLICIES
+    from benchmarks.learning.reference_policies import POLICIES
 
     # The car at the origin heading +x (yaw 0), goals 3 m away at these bearings (degrees, left positive).
     degrees = torch.tensor([0.0, 30.0, -60.0, 80.0, -100.0, 170.0, -179.0])

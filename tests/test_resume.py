@@ -12,13 +12,15 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 import yaml
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 from amtc.experiment.checkpoint import load_checkpoint
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import TIME_COLUMNS, RunDir, metric_columns
+from amtc.experiment.files import atomic_torch_save_checksummed
+from amtc.experiment.run_dir import TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
@@ -29,6 +31,11 @@ DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
 def rows(path):
     with open(path / "metrics.csv", newline="") as file:
         return [{k: row[k] for k in DETERMINISTIC} for row in csv.DictReader(file)]
+
+
+def trials(path):
+    """trials.csv's lines (it has no time column: a resumed run must write it to the byte)."""
+    return (path / "trials.csv").read_text().splitlines()
 
 
 def start_run(out, *overrides):
@@ -72,6 +79,11 @@ def uninterrupted(whole_run):
 
 
 @pytest.fixture(scope="module")
+def uninterrupted_trials(whole_run):
+    return trials(whole_run)
+
+
+@pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "short"
     train(load_config("smoke", ["episodes=1"]), out)
@@ -84,7 +96,8 @@ def short_copy(short_run, tmp_path):
     return Path(shutil.copytree(short_run, tmp_path / "run"))
 
 
-def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterrupted, tmp_path, capsys):
+def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterrupted, uninterrupted_trials,
+                                                                       tmp_path, capsys):
     """A second process on the folder is refused while the first runs (naming its pid); once the
     first is killed, the lock is gone with it and the run resumes exactly."""
     out = tmp_path / "killed"
@@ -98,6 +111,7 @@ def test_sigkill_after_a_checkpoint_then_resume_gives_the_same_metrics(uninterru
     assert len(rows(out)) < len(uninterrupted)
     resume(out)
     assert rows(out) == uninterrupted
+    assert trials(out) == uninterrupted_trials
     events = EventAccumulator(str(out / "tensorboard"))
     events.Reload()
     steps = [event.step for event in events.Scalars("success_rate")]
@@ -127,16 +141,19 @@ def test_resuming_a_finished_run_changes_nothing(whole_run, capsys):
     assert folder_bytes(whole_run) == before
 
 
-def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(uninterrupted, tmp_path):
+def test_a_corrupt_newest_checkpoint_falls_back_to_the_one_before(uninterrupted, uninterrupted_trials, tmp_path):
     """A finished 4-episode run, its newest checkpoint torn in half, extended to 6 episodes: it
-    continues from the older checkpoint and gives the metrics of the uninterrupted 6-episode run."""
+    continues from the older checkpoint and gives the metrics and trials of the uninterrupted
+    6-episode run (the trials of the episodes after the older checkpoint dropped and written again)."""
     out = tmp_path / "run"
     train(load_config("smoke", ["episodes=4"]), out)
+    written = trials(out)
     (_, older), (_, newest) = sorted((int(p.stem.split("_")[1]), p) for p in (out / "checkpoints").glob("*.pt"))
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])
     log = resume(out, "episodes=6")
     assert f"skipping checkpoint {newest}" in log and older.name in log
     assert rows(out) == uninterrupted
+    assert trials(out) == uninterrupted_trials and written == uninterrupted_trials[: len(written)]
     assert (newest.parent / (newest.name + ".corrupt")).is_file()
     assert yaml.safe_load((out / "config.yaml").read_text())["episodes"] == 6
 
@@ -277,3 +294,34 @@ def test_a_garbage_metrics_file_is_a_clean_error_on_resume(short_copy, capsys, c
     error = capsys.readouterr().err
     assert error.startswith(f"error: {short_copy / 'metrics.csv'}") and error.count("\n") == 1, error
     assert folder_bytes(short_copy) == before
+
+
+def test_a_run_from_before_the_test_set_and_trials_log_resumes(short_copy):
+    """A run folder of an older amtc (no test keys in its config or checkpoint, no test columns,
+    no trials.csv, no trial log in its checkpoint) resumes and extends: its table is widened, the
+    test set is evaluated from then on, and trials.csv starts with the episodes still to come."""
+    out = short_copy
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    test_keys = ("test_goals", "test_racetrack_goals", "test_seed")
+    config["eval"] = {k: v for k, v in config["eval"].items() if k not in test_keys}
+    (out / "config.yaml").write_text(yaml.safe_dump(config))
+    with open(out / "metrics.csv", newline="") as file:
+        table = list(csv.reader(file))
+    keep = [i for i, column in enumerate(table[0]) if column not in TEST_COLUMNS]
+    (out / "metrics.csv").write_text("".join(",".join(line[i] for i in keep) + "\n" for line in table))
+    for path in (out / "checkpoints").glob("episode_*.pt"):
+        data = torch.load(path, weights_only=False)
+        del data["trial_log"]
+        data["config"]["eval"] = config["eval"]
+        data["metrics"] = {"columns": [table[0][i] for i in keep],
+                           "rows": [[line[i] for i in keep] for line in data["metrics"]["rows"]]}
+        atomic_torch_save_checksummed(data, path)
+    (out / "trials.csv").unlink()
+    resume(out, "episodes=2")
+    with open(out / "metrics.csv", newline="") as file:
+        widened = list(csv.DictReader(file))
+    assert list(widened[0]) == metric_columns(1)
+    assert widened[0]["episode"] == "1" and widened[0]["test_success_rate"] == ""
+    assert int(widened[-1]["episode"]) >= 2 and widened[-1]["test_success_rate"] != ""
+    later = [line.split(",")[0] for line in trials(out)[1:]]
+    assert later and all(int(episode) >= 2 for episode in later)

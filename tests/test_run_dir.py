@@ -26,12 +26,16 @@ from amtc.experiment.files import (
 )
 from amtc.experiment.run_dir import (
     METRIC_COLUMNS,
+    TEST_COLUMNS,
     TIME_COLUMNS,
+    TRIAL_COLUMNS,
+    MetricsError,
     MetricsWriter,
     RunDir,
     RunExistsError,
     RunLock,
     RunLockedError,
+    TrialsWriter,
     metric_columns,
 )
 
@@ -131,6 +135,43 @@ def test_a_table_from_before_the_time_split_is_widened_and_resumes(tmp_path):
     assert [r["episode"] for r in rows] == [40, 80]
     assert rows[0]["update_time"] is None and rows[0]["wall_time"] == 1.5
     assert path.read_text().startswith(",".join(columns) + "\n")
+
+
+def test_a_table_from_before_the_test_set_is_widened_and_its_rows_restored(tmp_path):
+    """A run of an older amtc (no time split, no test set) resumes: its table gets empty cells in
+    the new columns, and so does its checkpoint's copy of the rows, which is still compared."""
+    columns = metric_columns(1)
+    old = [c for c in columns if c not in (*TIME_COLUMNS, *TEST_COLUMNS) or c == "wall_time"]
+    path = tmp_path / "metrics.csv"
+    lines = [",".join(old)] + [",".join(str(e) if c == "episode" else "1.5" for c in old) for e in (40, 80)]
+    path.write_text("\n".join(lines[:2]) + "\n")
+    writer = MetricsWriter(path, columns)
+    assert path.read_text().startswith(",".join(columns) + "\n")
+    assert writer.rows()[0]["test_success_rate"] is None and writer.rows()[0]["success_rate"] == 1.5
+    saved = {"columns": old, "rows": [line.split(",") for line in lines[1:]]}
+    assert writer.restore(saved) == [80]
+    rows = writer.rows()
+    assert [r["episode"] for r in rows] == [40, 80]
+    assert rows[1]["success_rate"] == 1.5 and rows[1]["test_final_distance"] is None
+    with pytest.raises(MetricsError, match="missing"):
+        MetricsWriter(path, [c for c in columns if c != "loss_bc"] + ["loss_bc"])  # not merely narrower
+
+
+def test_trials_rows_append_whole_and_truncate_after_an_episode(tmp_path):
+    writer = TrialsWriter(tmp_path / "trials.csv")
+    row = dict.fromkeys(TRIAL_COLUMNS, 0)
+    writer.append([{**row, "episode": 1, "trial": 0}, {**row, "episode": 1, "trial": 1}])
+    writer.append([])
+    writer.append([{**row, "episode": 2, "goal_x": 1.25}])
+    with open(writer.path, "a") as f:
+        f.write("3,12")
+    with pytest.raises(ValueError, match="missing keys"):
+        writer.append([{"episode": 3}])
+    reopened = TrialsWriter(writer.path)
+    assert [(r["episode"], r["trial"], r["goal_x"]) for r in reopened.rows()] == [(1, 0, 0), (1, 1, 0), (2, 0, 1.25)]
+    reopened.truncate_after(1)
+    assert [r["episode"] for r in reopened.rows()] == [1, 1]
+    assert writer.path.read_text().startswith(",".join(TRIAL_COLUMNS) + "\n")
 
 
 def test_metrics_rows_must_have_exactly_the_columns(tmp_path):

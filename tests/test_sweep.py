@@ -13,25 +13,23 @@ from pathlib import Path
 
 import pytest
 
-import benchmarks.sweep as sweep_module
+import benchmarks.study.sweep as sweep_module
 from amtc.experiment.config import load_config, save_config
 from amtc.experiment.files import write_error
 from amtc.experiment.run_dir import RunLock, metric_columns
-from benchmarks.sweep import (
+from benchmarks.study.conditions import preset_conditions
+from benchmarks.study.runs import Job, RunReport, can_resume, run_state
+from benchmarks.study.sweep import (
     SWEEP_LOCK,
-    Job,
-    RunReport,
-    SweepError,
     _run_locally,
-    can_resume,
     final_table,
     main,
     parse_seeds,
     plan,
     record_invocation,
-    run_state,
     run_sweep,
 )
+from benchmarks.study.sweep_errors import SweepError
 
 COMMON = ("game.teacher_steps=20", "game.student_steps=20", "network.preset=light")
 BUDGET = 1000
@@ -72,7 +70,7 @@ class FakeRunner:
 
 @pytest.fixture
 def jobs(tmp_path):
-    return plan(tmp_path / "sweep", ["1-teacher", "no-curriculum"], [0, 1], COMMON, BUDGET)
+    return plan(tmp_path / "sweep", preset_conditions(["1-teacher", "no-curriculum"]), [0, 1], COMMON, BUDGET)
 
 
 def test_plan_is_seed_major_and_every_run_gets_the_same_overrides(jobs, tmp_path):
@@ -92,9 +90,9 @@ def test_plan_is_seed_major_and_every_run_gets_the_same_overrides(jobs, tmp_path
 
 def test_plan_refuses_keys_the_sweep_sets_and_bad_overrides(tmp_path):
     with pytest.raises(SweepError, match="env_steps"):
-        plan(tmp_path, ["1-teacher"], [0], ["env_steps=5"], BUDGET)
+        plan(tmp_path, preset_conditions(["1-teacher"]), [0], ["env_steps=5"], BUDGET)
     with pytest.raises(ValueError, match="td3.nope"):
-        plan(tmp_path, ["1-teacher"], [0], ["td3.nope=1"], BUDGET)
+        plan(tmp_path, preset_conditions(["1-teacher"]), [0], ["td3.nope=1"], BUDGET)
 
 
 def test_parse_seeds():
@@ -176,13 +174,13 @@ def test_failed_runs_are_reported_and_the_others_still_run(jobs):
 
 
 def test_record_keeps_every_command_and_refuses_another_budget(tmp_path):
-    base = {"commands": ["python -m benchmarks.sweep a"], "env_steps": BUDGET, "overrides": list(COMMON),
-            "presets": ["1-teacher"], "seeds": [0, 1]}
+    base = {"commands": ["python -m benchmarks.study.sweep a"], "env_steps": BUDGET, "overrides": list(COMMON),
+            "conditions": ["1-teacher"], "seeds": [0, 1]}
     record_invocation(tmp_path, base)
-    merged = record_invocation(tmp_path, {**base, "commands": ["python -m benchmarks.sweep b"],
-                                          "presets": ["no-bc"], "seeds": [2]})
-    assert merged["commands"] == ["python -m benchmarks.sweep a", "python -m benchmarks.sweep b"]
-    assert merged["presets"] == ["1-teacher", "no-bc"] and merged["seeds"] == [0, 1, 2]
+    merged = record_invocation(tmp_path, {**base, "commands": ["python -m benchmarks.study.sweep b"],
+                                          "conditions": ["no-bc"], "seeds": [2]})
+    assert merged["commands"] == ["python -m benchmarks.study.sweep a", "python -m benchmarks.study.sweep b"]
+    assert merged["conditions"] == ["1-teacher", "no-bc"] and merged["seeds"] == [0, 1, 2]
     assert json.loads((tmp_path / "sweep.json").read_text()) == merged
     with pytest.raises(SweepError, match="env_steps"):
         record_invocation(tmp_path, {**base, "env_steps": BUDGET * 2})
@@ -190,9 +188,9 @@ def test_record_keeps_every_command_and_refuses_another_budget(tmp_path):
 
 def test_dry_run_lists_the_runs_and_their_state(tmp_path, capsys):
     out = tmp_path / "sweep"
-    argv = ["--out", str(out), "--presets", "1-teacher", "--seeds", "0-1", "--scale", "paper",
+    argv = ["--out", str(out), "--presets", "1-teacher", "--seeds", "0-1",
             "--env-steps", str(BUDGET), "--dry-run"]
-    write_run(plan(out, ["1-teacher"], [1], [], BUDGET)[0], [BUDGET])
+    write_run(plan(out, preset_conditions(["1-teacher"]), [1], [], BUDGET)[0], [BUDGET])
     assert main(argv) == 0
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 2
@@ -236,9 +234,9 @@ def test_bad_backend_options_are_refused_before_anything_is_written(tmp_path, ca
 def _finished_sweep(tmp_path):
     """A sweep folder of two smoke runs that reached the budget, and the command that ran it."""
     out = tmp_path / "sweep"
-    for job in plan(out, ["smoke"], [0, 1], [], BUDGET):
+    for job in plan(out, preset_conditions(["smoke"]), [0, 1], [], BUDGET):
         write_run(job, [BUDGET])
-    return out, ["--out", str(out), "--presets", "smoke", "--seeds", "0-1", "--scale", "paper",
+    return out, ["--out", str(out), "--presets", "smoke", "--seeds", "0-1",
                  "--env-steps", str(BUDGET), "--jobs", "1"]
 
 
@@ -268,7 +266,7 @@ def test_a_run_folder_is_never_removed_while_another_process_holds_its_lock(jobs
         with pytest.raises(SweepError, match=f"in use by another training process \\(pid {os.getpid()}\\)"):
             run_sweep([busy], FakeRunner(), workers=1)
         out = busy.path.parent.parent
-        assert main(["--out", str(out), "--presets", busy.preset, "--seeds", "0", "--scale", "paper",
+        assert main(["--out", str(out), "--presets", busy.preset, "--seeds", "0",
                      "--env-steps", str(BUDGET), *sum((["--override", o] for o in COMMON), [])]) == 2
         assert f"{busy.path} is in use by another training process" in capsys.readouterr().err
         assert (busy.path / "metrics.csv").is_file() and not (out / "sweep.json").exists()
@@ -373,7 +371,7 @@ def test_dry_run_compares_the_budget_with_the_one_sweep_json_recorded(tmp_path, 
 
 
 def test_override_takes_several_key_values_and_may_be_repeated(tmp_path, capsys):
-    argv = ["--out", str(tmp_path / "sweep"), "--presets", "smoke", "--seeds", "0", "--scale", "paper",
+    argv = ["--out", str(tmp_path / "sweep"), "--presets", "smoke", "--seeds", "0",
             "--override", "td3.lr=0.001", "td3.tau=0.01", "--jobs", "1", "--override", "bc.weight=0.5", "--dry-run"]
     assert main(argv) == 0
     line, = capsys.readouterr().out.splitlines()
@@ -381,11 +379,11 @@ def test_override_takes_several_key_values_and_may_be_repeated(tmp_path, capsys)
 
 
 def test_ray_option_errors_are_clean_under_python_m(tmp_path):
-    """Run as ``python -m benchmarks.sweep`` (its module is then ``__main__``), the Ray backend's
-    errors are still the driver's ``SweepError``: one line, exit 2."""
+    """Run as ``python -m benchmarks.study.sweep`` (its module is then ``__main__``), the Ray
+    backend's errors are still the driver's ``SweepError``: one line, exit 2."""
     pytest.importorskip("ray")
     out = tmp_path / "sweep"
-    result = subprocess.run([sys.executable, "-m", "benchmarks.sweep", "--out", str(out), "--presets", "smoke",
+    result = subprocess.run([sys.executable, "-m", "benchmarks.study.sweep", "--out", str(out), "--presets", "smoke",
                              "--seeds", "0", "--backend", "ray", "--retries", "-1"],
                             cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stderr[-3000:]

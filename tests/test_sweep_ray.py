@@ -19,8 +19,10 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from amtc.experiment.run_dir import LOCK_FILE, TIME_COLUMNS, metric_columns  # noqa: E402
-from benchmarks.ray_backend import RayOptions, placement_warnings, run_sweep_ray  # noqa: E402
-from benchmarks.sweep import main, plan, run_state  # noqa: E402
+from benchmarks.study.conditions import preset_conditions  # noqa: E402
+from benchmarks.study.ray_backend import RayOptions, placement_warnings, run_sweep_ray  # noqa: E402
+from benchmarks.study.runs import run_state  # noqa: E402
+from benchmarks.study.sweep import main, plan  # noqa: E402
 
 BUDGET = 900
 """Four smoke episodes, a checkpoint after each: room to kill a run between its first and last."""
@@ -48,7 +50,7 @@ def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweeps") / "uninterrupted"
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
-        code = main(["--out", str(out), "--presets", "smoke", "--seeds", "0-1", "--scale", "paper",
+        code = main(["--out", str(out), "--presets", "smoke", "--seeds", "0-1",
                      "--env-steps", str(BUDGET), "--backend", "ray"])
     assert code == 0, stdout.getvalue()
     return out, stdout.getvalue(), {seed: rows(out / "smoke" / f"seed{seed}") for seed in SEEDS}
@@ -73,7 +75,7 @@ def test_killed_runs_are_retried_from_their_checkpoints_and_give_the_uninterrupt
     """Seed 0 loses its Ray worker (its trainer dies with it), seed 1 its trainer, both after their
     first checkpoint; the sweep resumes both and ends with the metrics of the uninterrupted one."""
     _, _, reference = uninterrupted
-    jobs = plan(tmp_path / "killed", ["smoke"], list(SEEDS), [], BUDGET)
+    jobs = plan(tmp_path / "killed", preset_conditions(["smoke"]), list(SEEDS), [], BUDGET)
     lines, reports = [], []
     sweep = threading.Thread(target=lambda: reports.extend(
         run_sweep_ray(jobs, RayOptions(retries=2), resume_supported=True, report=lines.append)))
@@ -112,8 +114,8 @@ def test_killed_runs_are_retried_from_their_checkpoints_and_give_the_uninterrupt
 
 def test_a_run_that_always_fails_is_reported_and_the_other_one_finishes(tmp_path):
     out = tmp_path / "failing"
-    good = plan(out, ["smoke"], [0], [], 100)[0]
-    bad = plan(out, ["smoke"], [1], ["td3.buffer_size=1000000000000"], 100)[0]
+    good = plan(out, preset_conditions(["smoke"]), [0], [], 100)[0]
+    bad = plan(out, preset_conditions(["smoke"]), [1], ["td3.buffer_size=1000000000000"], 100)[0]
     lines = []
     reports = run_sweep_ray([good, bad], RayOptions(retries=1), resume_supported=True, report=lines.append)
     assert [(r.outcome, r.attempts) for r in reports] == [("ran", 1), ("FAILED", 2)], lines
@@ -129,8 +131,8 @@ def test_sigterm_stops_a_sweep_on_its_own_ray_instance_with_a_checkpoint_per_run
     tasks, and each trainer saves a checkpoint and stops (exit 130), ready to resume."""
     out = tmp_path / "stopped"
     sweep = subprocess.Popen(
-        [sys.executable, "-m", "benchmarks.sweep", "--out", str(out), "--presets", "smoke", "--seeds", "0",
-         "--scale", "paper", "--env-steps", str(BUDGET), "--backend", "ray"],
+        [sys.executable, "-m", "benchmarks.study.sweep", "--out", str(out), "--presets", "smoke", "--seeds", "0",
+         "--env-steps", str(BUDGET), "--backend", "ray"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     run = out / "smoke" / "seed0"
@@ -143,7 +145,7 @@ def test_sigterm_stops_a_sweep_on_its_own_ray_instance_with_a_checkpoint_per_run
     assert sweep.returncode == 130, output
     log = (out / "smoke" / "seed0.log").read_text()
     assert "interrupt received" in log and f"continue with: python -m amtc.train --resume {run}" in log
-    assert run_state(plan(out, ["smoke"], [0], [], BUDGET)[0]) == "unfinished"
+    assert run_state(plan(out, preset_conditions(["smoke"]), [0], [], BUDGET)[0]) == "unfinished"
 
 
 def test_runs_no_node_can_hold_are_named_rather_than_left_waiting_silently():

@@ -14,14 +14,14 @@ import pytest
 from amtc.experiment.run_dir import LOCK_FILE, RunLock
 
 REPO = Path(__file__).resolve().parent.parent
-SWEEP = ["--presets", "smoke", "--seeds", "0", "--scale", "paper", "--env-steps", "5000", "--jobs", "1"]
+SWEEP = ["--presets", "smoke", "--seeds", "0", "--env-steps", "5000", "--jobs", "1"]
 """One smoke run, with a budget it never reaches here: a checkpoint after every episode."""
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 
 
 def start_driver(out: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "benchmarks.sweep", "--out", str(out), *SWEEP], cwd=REPO,
+    return subprocess.Popen([sys.executable, "-m", "benchmarks.study.sweep", "--out", str(out), *SWEEP], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
@@ -79,7 +79,7 @@ def test_one_driver_per_sweep_folder_and_no_trainer_outlives_its_driver(tmp_path
         first = start_driver(out)
         started.append(first)
         trainers.append(trainer_in_loop(run, first, None))
-        second = subprocess.run([sys.executable, "-m", "benchmarks.sweep", "--out", str(out), *SWEEP], cwd=REPO,
+        second = subprocess.run([sys.executable, "-m", "benchmarks.study.sweep", "--out", str(out), *SWEEP], cwd=REPO,
                                 capture_output=True, text=True, timeout=120)
         assert second.returncode == 2, second.stdout + second.stderr
         assert second.stderr.startswith(f"error: {out} is in use by another sweep driver (pid {first.pid})")

@@ -154,6 +154,7 @@ def test_torchrl_wrapper_specs_and_collector_episode():
         ("layout", "maze"),
         ("layout", [(30.0, 0.0)]),
         ("render_mode", "human"),
+        ("maps", "no"),
     ],
 )
 def test_invalid_argument_raises_value_error_naming_it(name, value):
@@ -423,6 +424,27 @@ def test_same_seed_same_episode_other_seed_differs(make):
     assert data_equivalence(record(first, 7), record(second, 7), exact=True)
     assert data_equivalence(record(first, 7), record(first, 7), exact=True)
     assert not data_equivalence(record(first, 7)[0][0], record(other, 8)[0][0])
+
+
+def test_without_maps_the_game_is_the_same_but_for_zero_occupancy(make):
+    def record(game):
+        rng = np.random.default_rng(3)
+        game.reset(seed=5)
+        history = []
+        while not all(game.terminations.values()):
+            history.append(game.observe(game.agent_selection))
+            game.step(rng.uniform([0, -0.6], [1, 0.6]))
+        return history, [game.rewards, game.infos]
+
+    drawn, blank = record(make(layout="random")), record(make(layout="random", maps=False))
+    assert data_equivalence([[o["state"] for o in drawn[0]], drawn[1]],
+                            [[o["state"] for o in blank[0]], blank[1]], exact=True)
+    assert all(o["occupancy"].any() for o in drawn[0])
+    assert not any(o["occupancy"].any() for o in blank[0])
+    game = make(maps=False)
+    game.reset(seed=0)
+    for agent in game.agents:
+        assert game.observation_space(agent).contains(game.observe(agent))
 
 
 # Rendering and lifetime ----------------------------------------------------------------------

@@ -1,4 +1,5 @@
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -8,7 +9,7 @@ import torch
 
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import TIME_COLUMNS, metric_columns
+from amtc.experiment.run_dir import TEST_COLUMNS, TIME_COLUMNS, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
@@ -172,3 +173,56 @@ def test_overrides_may_come_before_between_and_after_the_options(tmp_path, capsy
     assert main(["--config", "smoke", "episodes=3", "--out", str(out), "td3.batchsize=3"]) == 2
     assert "batchsize" in capsys.readouterr().err
     assert not out.exists()
+
+
+# The test set and the trials log -----------------------------------------------------------------
+
+
+def read_trials(path):
+    with open(path / "trials.csv", newline="") as file:
+        return list(csv.DictReader(file))
+
+
+def test_the_test_sets_are_written_in_columns_of_their_own(smoke_run):
+    """Every row has the test figures, and they are of other goals than the held-out ones."""
+    rows = read_rows(smoke_run)
+    for row in rows:
+        assert all(row[column] != "" for column in TEST_COLUMNS)
+    assert any(row["test_final_distance"] != row["final_distance"] for row in rows)
+    assert any(row["test_racetrack_final_distance"] != row["racetrack_final_distance"] for row in rows)
+
+
+def test_the_test_sets_change_no_training_number(smoke_run, tmp_path):
+    """Without the test sets a run writes the same rows (but for the test columns, left empty)
+    and the same trials: evaluating them draws nothing that training draws."""
+    out, _ = train(load_config("smoke", ["eval.test_goals=0", "eval.test_racetrack_goals=0", "episodes=2"]),
+                   tmp_path / "no-test")
+    without = read_rows(out)
+    assert all(row[column] == "" for row in without for column in TEST_COLUMNS)
+    same = [c for c in DETERMINISTIC if c not in TEST_COLUMNS]
+    last = int(without[-1]["episode"])
+    with_test = [row for row in read_rows(smoke_run) if int(row["episode"]) <= last]
+    assert [{c: row[c] for c in same} for row in without] == [{c: row[c] for c in same} for row in with_test]
+    assert read_trials(out) == [row for row in read_trials(smoke_run) if int(row["episode"]) <= last]
+
+
+def test_trials_csv_has_every_trial_of_every_finished_episode(smoke_run):
+    config = load_config("smoke")
+    game = config.game
+    trials = read_trials(smoke_run)
+    finished = int(read_rows(smoke_run)[-1]["episode"])
+    assert len(trials) == finished * game.goals_per_episode
+    assert [(int(t["episode"]), int(t["trial"])) for t in trials] == [
+        (episode, trial) for episode in range(1, finished + 1) for trial in range(game.goals_per_episode)]
+    assert all(int(t["teacher"]) == int(t["trial"]) // game.goals_per_teacher for t in trials)
+    steps = [int(t["env_steps"]) for t in trials]
+    assert steps == sorted(steps) and steps[-1] <= int(read_rows(smoke_run)[-1]["env_steps"])
+    for t in trials:
+        success = t["success"] == "1"
+        assert float(t["student_reward"]) == (game.student_success_reward if success else game.student_failure_reward)
+        assert float(t["teacher_reward"]) == (game.teacher_success_reward if success else game.teacher_failure_reward)
+        assert (float(t["final_distance"]) <= game.success_radius + 1e-4) == success
+        assert 1 <= int(t["student_steps"]) <= game.student_steps
+        assert int(t["student_steps"]) == game.student_steps or success
+        assert math.hypot(float(t["goal_x"]), float(t["goal_y"])) == pytest.approx(float(t["goal_distance"]), abs=1e-3)
+    assert {t["success"] for t in trials} == {"0", "1"}, "the smoke run has hits and misses"

@@ -6,7 +6,7 @@ target angular velocity of the four wheels (velocity motors with a force limit),
 angle of the two front steering hinges (position motors). The controller keeps no state of its own
 between steps, so a PyBullet snapshot holds all of the car.
 
-Measured with ``python -m benchmarks.car_dynamics`` (1/30 s steps, empty arena): top speed
+Measured with ``python -m benchmarks.learning.car_dynamics`` (1/30 s steps, empty arena): top speed
 3.35 m/s at full throttle, 1.68 m/s at half throttle; turning radius (speed / yaw rate) at full
 lock (0.6 rad) 0.76 m at half throttle, and about 2.4 m at full throttle, where the car
 understeers and slides.

@@ -42,9 +42,11 @@ dicts.
 ## Starting State
 A fresh layout from ``layout`` and the car at rest at a free point, heading uniform in
 [-pi, pi); the goal a free point ``goal_margin`` clear of walls and boxes and farther than
-``success_radius`` from the start. ``reset(options=...)`` may fix ``goal`` (x, y), ``pose``
-(x, y, yaw) and ``layout`` (boxes); a given goal must lie in the free space, strictly outside
-every box and inside the walls (``ValueError`` otherwise).
+``success_radius`` from the start. With ``goal_distance=(low, high)`` the goal is drawn as the
+held-out goals are (:func:`amtc.envs.reachability.draw_reachable_goal`): between ``low`` and
+``high`` m from the start and reachable from it. ``reset(options=...)`` may fix ``goal`` (x, y),
+``pose`` (x, y, yaw) and ``layout`` (boxes); a given goal must lie in the free space, strictly
+outside every box and inside the walls (``ValueError`` otherwise).
 
 ## Episode End
 ``terminated`` on success; ``truncated`` after ``max_steps`` (375) steps. Stepping a finished
@@ -57,12 +59,18 @@ episode raises ``RuntimeError``: call ``reset()`` first.
 ``layout`` ("random"), ``max_steps`` (375), ``success_radius`` (1.0), ``success_reward`` (5.0),
 ``failure_reward`` (0.0), ``goal_margin`` (1.0), ``spawn_margin`` (1.0: the clearance a start,
 drawn or given as ``pose``, keeps from walls and boxes; at least 0.5), ``render_mode`` (None or
-"rgb_array"), ``observation_format`` ("student" or "goal_dict").
+"rgb_array"), ``observation_format`` ("student" or "goal_dict"), ``maps`` (True; False leaves
+``occupancy`` all zeros, for learners that read the state alone), ``goal_distance`` (None: goals
+anywhere in the free space; or ``(low, high)`` m with ``success_radius < low < high``: goals that
+far from the start and reachable, as the held-out goals, so that a student alone trains on goals
+within reach; in the empty arena a free-space goal lies about 10 m away on average).
 
 ## Version History
 - v0: first release.
 - v0, goal-dict form: ``observation_format="goal_dict"`` with ``compute_reward`` and
   ``compute_terminated``; the default form is unchanged.
+- v0, ``maps`` argument (``False``: no maps drawn); the default is unchanged.
+- v0, ``goal_distance`` argument; the default is unchanged.
 """
 
 from __future__ import annotations
@@ -76,6 +84,7 @@ from gymnasium import spaces
 
 from amtc.envs.layouts import ARENA_HALF
 from amtc.envs.observations import action_space, student_observation, student_space
+from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rules import distance_to_goal, reached
 from amtc.envs.world import CarWorld, check_seed
 
@@ -114,6 +123,8 @@ class GoalReachingEnv(gym.Env):
         spawn_margin: float = 1.0,
         render_mode: str | None = None,
         observation_format: str = STUDENT,
+        maps: bool = True,
+        goal_distance: tuple[float, float] | None = None,
     ):
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
@@ -131,7 +142,8 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
-        self.world = CarWorld(layout=layout, spawn_margin=spawn_margin)
+        self.goal_distance = _goal_distance(goal_distance, float(success_radius))
+        self.world = CarWorld(layout=layout, spawn_margin=spawn_margin, maps=maps)
         self.max_steps = max_steps
         self.success_radius = float(success_radius)
         self.success_reward = float(success_reward)
@@ -165,6 +177,13 @@ class GoalReachingEnv(gym.Env):
                 raise ValueError(f"goal ({gx}, {gy}) is not in the free space (inside a box or outside the walls)")
             return gx, gy
         start = self.world.position
+        if self.goal_distance is not None:
+            for _ in range(1000):
+                drawn = draw_reachable_goal(self.world.layout, self.world.rng, start, self.goal_margin,
+                                            *self.goal_distance)
+                if drawn is not None:
+                    return drawn
+            raise ValueError(f"no reachable free goal {self.goal_distance} m from the start was found")
         for _ in range(1000):
             gx, gy = self.world.sample_free_point(self.goal_margin)
             if math.hypot(gx - start[0], gy - start[1]) > self.success_radius:
@@ -229,6 +248,20 @@ class GoalReachingEnv(gym.Env):
 
     def close(self):
         self.world.close()
+
+
+def _goal_distance(value: Any, success_radius: float) -> tuple[float, float] | None:
+    """``goal_distance`` checked: None, or finite (low, high) with success_radius < low < high."""
+    if value is None:
+        return None
+    try:
+        low, high = (float(v) for v in value)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"goal_distance must be None or a (low, high) pair in metres, got {value!r}") from error
+    if not (math.isfinite(low) and math.isfinite(high) and success_radius < low < high):
+        raise ValueError(f"goal_distance must be finite (low, high) with success_radius ({success_radius}) "
+                         f"< low < high, got {value!r}")
+    return low, high
 
 
 def _goal_pairs(achieved_goal, desired_goal) -> tuple[np.ndarray, np.ndarray]:

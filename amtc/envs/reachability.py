@@ -1,8 +1,9 @@
 """Whether a goal can be driven to from a start: a flood fill over the free space the car fits in.
 
 A 4-connected flood fill over a grid of ``REACH_CELL`` (0.25 m) cells whose centres keep
-``REACH_CLEARANCE`` (the car's half width plus 0.3 m) from every wall and box. Held-out goals and
-goals drawn in a user's own layout are kept only when reachable.
+``REACH_CLEARANCE`` (the car's half width plus 0.3 m) from every wall and box. Held-out goals,
+goals drawn in a user's own layout and the goals of GoalReaching-v0's ``goal_distance`` are kept
+only when reachable (:func:`draw_reachable_goal`).
 """
 
 from __future__ import annotations
@@ -89,3 +90,23 @@ def is_reachable(
                 seen[a, b] = True
                 frontier.append((a, b))
     return False
+
+
+def draw_reachable_goal(
+    layout: Layout,
+    rng: np.random.Generator,
+    start: Sequence[float],
+    margin: float,
+    min_distance: float,
+    max_distance: float | None = None,
+) -> tuple[float, float] | None:
+    """One try at a goal for ``start`` (x, y, ...): a free point ``margin`` clear from ``rng``,
+    kept when it lies ``min_distance``-``max_distance`` m (None: no bound) from the start and is
+    reachable from it, else None. One free-point draw whatever the outcome, so a caller that tries
+    again draws the same sequence every time: the held-out cases and the env's near goals share it.
+    """
+    goal = layouts.sample_free_point(layout, rng, margin)
+    distance = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    if distance < min_distance or (max_distance is not None and distance > max_distance):
+        return None
+    return goal if is_reachable(layout, start, goal) else None

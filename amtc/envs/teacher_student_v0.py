@@ -114,7 +114,7 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
                        success_radius=1.0, student_success_reward=5.0,
                        student_failure_reward=0.0, teacher_success_reward=-5.0,
                        teacher_failure_reward=5.0, layout="random", goal_offset=None,
-                       render_mode=None, observation_format="per_agent")
+                       render_mode=None, observation_format="per_agent", maps=True)
 ```
 
 - ``n_teachers``: number of teachers N (>= 1).
@@ -133,6 +133,9 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``render_mode``: ``None`` or ``"rgb_array"``.
 - ``observation_format``: ``"per_agent"`` (default: each role its own space), ``"shared"`` or
   ``"shared_flat"`` (one space for every agent; see Observation Space).
+- ``maps``: ``True`` (default) draws the top-down maps; ``False`` leaves every ``occupancy`` all
+  zeros (still in the space), for learners that read the state alone: the trainer's runs whose
+  networks do not read the map (``network.map_view: none``) step faster this way.
 
 Invalid values raise ``ValueError`` naming the argument. ``env()`` wraps ``raw_env()`` in
 PettingZoo's ``OrderEnforcingWrapper`` only: the out-of-bounds wrappers would turn the clipping
@@ -170,6 +173,7 @@ bookkeeping) for an exact resume.
 
 * v0: Initial release (amtc 0.1.0).
 * v0: ``observation_format`` added (``"shared"``, ``"shared_flat"``); the default is unchanged.
+* v0: ``maps`` added (``False``: no maps drawn); the default is unchanged.
 """
 
 from __future__ import annotations
@@ -269,6 +273,7 @@ class raw_env(AECEnv):
         goal_offset: tuple[float, float] | None = None,
         render_mode: str | None = None,
         observation_format: str = PER_AGENT,
+        maps: bool = True,
     ):
         super().__init__()
         self.n_teachers = _positive_int("n_teachers", n_teachers)
@@ -302,7 +307,7 @@ class raw_env(AECEnv):
         self.observation_spaces = {agent: self._space_for(agent) for agent in self.possible_agents}
         self.action_spaces = {agent: action_space() for agent in self.possible_agents}
         self.agents: list[str] = []
-        self.world = CarWorld(layout=layout)
+        self.world = CarWorld(layout=layout, maps=maps)
 
     # Spaces ----------------------------------------------------------------------------------
 

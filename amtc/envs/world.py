@@ -107,11 +107,15 @@ def _remove_state(client: int, state_id: int, alive: list[bool]) -> None:
 class CarWorld:
     """A PyBullet arena with one car and static box obstacles."""
 
-    def __init__(self, layout: Any = "random", spawn_margin: float = 1.0, seed: int | None = None):
+    def __init__(self, layout: Any = "random", spawn_margin: float = 1.0, seed: int | None = None,
+                 maps: bool = True):
         if not 0.5 <= spawn_margin < ARENA_HALF:
             raise ValueError(f"spawn_margin must be in [0.5, {ARENA_HALF}), got {spawn_margin}")
         self.layout_source = resolve_layout(layout)
         self.spawn_margin = float(spawn_margin)
+        if not isinstance(maps, bool):
+            raise ValueError(f"maps must be True or False, got {maps!r}")
+        self.maps = maps
         self.rng = np.random.default_rng(check_seed(seed))
         self.client = p.connect(p.DIRECT)
         self._alive = [True]
@@ -428,12 +432,16 @@ class CarWorld:
         )
 
     def occupancy(self, goal: tuple[float, float] | None = None, goal_radius: float = 1.0) -> np.ndarray:
-        """uint8 (2, 75, 75) [car, obstacles], or (3, 75, 75) [car, obstacles, goal] with a goal."""
+        """uint8 (2, 75, 75) [car, obstacles], or (3, 75, 75) [car, obstacles, goal] with a goal;
+        all zeros in a world built with ``maps=False`` (for learners that read the state alone,
+        drawing the car every step was the largest cost of an observation)."""
+        channels = 2 if goal is None else 3
+        if not self.maps:
+            return np.zeros((channels, raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
         if self._car_channel is None:
             x, y, _, _, yaw, _, _ = self._pose
             self._car_channel = np.zeros((raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
             raster.draw_car(self._car_channel, x, y, yaw)
-        channels = 2 if goal is None else 3
         grid = np.empty((channels, raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
         grid[0] = self._car_channel
         grid[1] = self._obstacles

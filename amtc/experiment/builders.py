@@ -39,9 +39,12 @@ def game_kwargs(config: Config) -> dict:
         student_failure_reward=game.student_failure_reward,
         teacher_success_reward=game.teacher_success_reward,
         teacher_failure_reward=game.teacher_failure_reward,
+        maps=reads_maps(config),
     )
     if game.goal_offset is not None:
         kwargs["goal_offset"] = tuple(game.goal_offset)
+    if game.goal_distance is not None:
+        kwargs["goal_distance"] = tuple(game.goal_distance)
     return kwargs
 
 
@@ -182,20 +185,27 @@ def make_n_step(config: Config) -> NStep | None:
                  game.student_failure_reward)
 
 
-EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack"}
-"""What logs, tables and GIFs call each set of ``make_eval_sets`` (metrics columns keep the keys)."""
+EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack", "test": "test",
+                   "test_racetrack": "test racetrack"}
+"""What logs, tables and GIFs call each set of ``make_eval_sets`` (metrics columns keep the keys:
+``success_rate`` for the held-out set, ``<set>_success_rate`` for the others)."""
 
 
-def make_eval_sets(config: Config) -> dict:
+def make_eval_sets(config: Config, test: bool = False) -> dict:
+    """The held-out sets (``train``, ``racetrack``) and, with ``test``, the test sets (``test``,
+    ``test_racetrack``: drawn the same way from ``eval.test_seed``), as a run evaluates them.
+    A set of 0 goals is left out. Each set has a seed of its own, so adding one changes no other."""
     if config.eval.train_goals < 1:
         raise ConfigError(f"eval.train_goals must be at least 1 (every metrics row reports the held-out "
                           f"goals of the training layout), got {config.eval.train_goals}")
+    drawn = [("train", config.game.layout, config.eval.train_goals, config.eval.seed),
+             ("racetrack", "racetrack", config.eval.racetrack_goals, config.eval.seed + 1)]
+    if test:
+        drawn += [("test", config.game.layout, config.eval.test_goals, config.eval.test_seed),
+                  ("test_racetrack", "racetrack", config.eval.test_racetrack_goals, config.eval.test_seed + 1)]
     common = dict(n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
                   success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance)
-    sets = {"train": make_eval_cases(config.game.layout, config.eval.train_goals, config.eval.seed, **common)}
-    if config.eval.racetrack_goals:
-        sets["racetrack"] = make_eval_cases("racetrack", config.eval.racetrack_goals, config.eval.seed + 1, **common)
-    return sets
+    return {name: make_eval_cases(layout, n, seed, **common) for name, layout, n, seed in drawn if n}
 
 
 def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None,
@@ -211,5 +221,7 @@ def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | No
 
 
 def make_eval_pool(config: Config) -> EvalEnvPool:
-    """The envs a run's evaluations share (``close`` it when the run ends)."""
-    return EvalEnvPool(config.collector.num_envs, config.eval.max_steps, config.game.success_radius)
+    """The envs a run's evaluations share (``close`` it when the run ends); they draw maps only if the
+    run's networks read them."""
+    return EvalEnvPool(config.collector.num_envs, config.eval.max_steps, config.game.success_radius,
+                       maps=reads_maps(config))

@@ -12,6 +12,7 @@ A checkpoint also keeps the metrics rows written up to it, so that a resumed run
 from __future__ import annotations
 
 import logging
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,10 +20,11 @@ from typing import Any
 
 import torch
 
-from amtc.experiment.config import Config, config_to_dict
+from amtc.experiment.config import Config, ConfigError, config_from_dict, config_to_dict
 from amtc.experiment.files import UserError, atomic_torch_save_checksummed, checksum_path, verify_checksum
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
+from amtc.experiment.trial_log import TrialLog
 from amtc.learning.replay import buffer_state_dict
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import TrialAssembler
@@ -33,7 +35,7 @@ logger = logging.getLogger(__name__)
 
 CHECKPOINT_FORMAT = 3
 """3: checksummed, and records whether the run finished (and, since it was added, the metrics
-rows; a checkpoint without them loads as before)."""
+rows and the trial log's unfinished episodes; a checkpoint without them loads as before)."""
 CHECKPOINTS_KEPT = 2
 SET_ASIDE_SUFFIX = ".corrupt"
 
@@ -63,7 +65,7 @@ class LoadedCheckpoint:
 
 def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent], buffers: dict,
                     env: TeacherStudentBatchEnv, assembler: TrialAssembler, policy: CurriculumPolicy,
-                    finished: bool) -> Path:
+                    trial_log: TrialLog, finished: bool) -> Path:
     """Everything the run needs to continue exactly, written atomically; older ones pruned."""
     path = run.checkpoint_path(state.episodes)
     atomic_torch_save_checksummed({
@@ -75,6 +77,7 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
         "buffers": {group: buffer_state_dict(buffer) for group, buffer in buffers.items()},
         "env": env.state_dict(),
         "assembler": assembler.state_dict(),
+        "trial_log": trial_log.state_dict(),
         "exploration_memory": policy.memory_state_dict(),
         "torch_rng": torch.get_rng_state(),
         "metrics": run.metrics.saved(),
@@ -182,10 +185,21 @@ def _value(data: Mapping[str, Any], dotted: str) -> Any:
     return data
 
 
+def _with_defaults(data: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A saved config with the keys it lacks at their defaults; as saved if it is no valid config."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return config_to_dict(config_from_dict(data))
+    except ConfigError:
+        return data
+
+
 def check_same_config(config: Config, checkpoint: LoadedCheckpoint, allowed: Sequence[str] = ()) -> None:
     """Raise :class:`CheckpointError` naming the keys where ``config`` differs from the config the
-    checkpoint was written with (keys in ``allowed`` may differ)."""
-    saved = checkpoint.data["config"]
+    checkpoint was written with (keys in ``allowed`` may differ). A key the checkpoint lacks (it
+    came after the checkpoint's amtc) counts at its default, as it does in the run's config.yaml."""
+    saved = _with_defaults(checkpoint.data["config"])
     differences = [key for key in config_differences(saved, config_to_dict(config)) if key not in allowed]
     if differences:
         listed = ", ".join(

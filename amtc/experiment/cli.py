@@ -4,11 +4,12 @@
 (the ``key=value`` overrides may come before, between or after the options)
 
 ``python -m amtc.evaluate RUN_DIR [--gif PATH.gif] [--layout FILE.yaml ...]`` builds the student
-from the run's saved config and torch thread count, loads the newest checkpoint, and prints a
+from the run's saved config and torch thread count, loads the newest checkpoint (or, with
+``--pretrained NAME`` instead of RUN_DIR, a student shipped with amtc), and prints a
 table of success rate (per attempt), mean final distance and mean steps to the goal on the
-held-out goals and on the racetrack (the figures of the run's metrics.csv for that checkpoint),
-or on reachable goals drawn in a layout file, with the deterministic policy (no exploration
-noise). ``--gif`` also saves a GIF of a few attempts. It only reads the run folder.
+held-out goals, the racetrack and the test sets (the figures of the run's metrics.csv for that
+checkpoint), or on reachable goals drawn in a layout file, with the deterministic policy (no
+exploration noise). ``--gif`` also saves a GIF of a few attempts. It only reads the run folder.
 
 Both log through :func:`setup_logging`, so log lines and the progress bar do not mix.
 """
@@ -215,10 +216,14 @@ def _seed(text: str) -> int:
 def _evaluate_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m amtc.evaluate",
-        description="Evaluate a run's newest checkpoint (read only) on its held-out goals and the "
-                    "racetrack, or on goals drawn in an obstacle layout of your own.",
+        description="Evaluate a run's newest checkpoint (read only), or a student shipped with amtc "
+                    "(--pretrained), on its held-out goals and the racetrack, or on goals drawn in an "
+                    "obstacle layout of your own.",
     )
-    parser.add_argument("run_dir", help="a run folder written by python -m amtc.train")
+    parser.add_argument("run_dir", nargs="?", default=None, help="a run folder written by python -m amtc.train")
+    parser.add_argument("--pretrained", default=None, metavar="NAME",
+                        help="evaluate a student shipped with amtc instead of a run folder "
+                             "(default: the default preset's; cpu-random: the random layout's)")
     parser.add_argument("--gif", default=None, metavar="PATH.gif",
                         help="also save a GIF of the first attempts of each set here")
     parser.add_argument("--gif-attempts", type=_positive_int, default=3, metavar="N",
@@ -271,14 +276,33 @@ def _layout_set(args: argparse.Namespace, config) -> tuple[str, tuple]:
     return Path(args.layout).name, cases
 
 
-def _print_table(run: RunDir, episode: int, results: dict, titles: dict) -> None:
-    print(f"run {run.path}, checkpoint after episode {episode}\n")
+def _print_table(source: str, results: dict, titles: dict) -> None:
+    print(f"{source}\n")
     print("| goals | attempts | success rate | final distance (m) | steps to goal |")
     print("|---|---|---|---|---|")
     for name, result in results.items():
         steps = "-" if math.isnan(result.steps_to_goal) else f"{result.steps_to_goal:.1f}"
         print(f"| {titles.get(name, name)} | {result.n_attempts} | {result.success_rate:.3f} | "
               f"{result.final_distance:.2f} | {steps} |")
+
+
+def _evaluated_student(args: argparse.Namespace):
+    """The actor to evaluate, its config and a line saying where it came from: the run folder's
+    newest checkpoint, or a shipped student (``--pretrained``, on the CPU)."""
+    if (args.run_dir is None) == (args.pretrained is None):
+        raise UserError("give either a run folder or --pretrained NAME")
+    if args.pretrained is not None:
+        from amtc.experiment.pretrained import pretrained
+
+        student = pretrained(args.pretrained)
+        info = student.info
+        return student.actor, student.config, (
+            f"pretrained student {student.name!r}: episode {info['episode']} of `{info['command']}` "
+            f"(commit {info['commit']})")
+    run = RunDir.open(args.run_dir, read_only=True)
+    device = resolve_device(run.config)
+    student, episode = load_student(run, device)
+    return student.actor, run.config, f"run {run.path}, checkpoint after episode {episode}"
 
 
 def evaluate_main(argv: list[str] | None = None) -> int:
@@ -298,22 +322,20 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         if given and args.layout is None:
             raise UserError(f"{', '.join(given)} need --layout")
         gif = check_gif_path(args.gif) if args.gif else None
-        run = RunDir.open(args.run_dir, read_only=True)
-        config = run.config
+        actor, config, source = _evaluated_student(args)
         if args.layout is None:
-            sets, max_steps = make_eval_sets(config), config.eval.max_steps
+            sets, max_steps = make_eval_sets(config, test=True), config.eval.max_steps
         else:
             name, cases = _layout_set(args, config)
             sets, max_steps = {name: cases}, args.max_steps or config.eval.max_steps
         torch.set_num_threads(config.threads)
-        device = resolve_device(config)
-        student, episode = load_student(run, device)
-        results = evaluate(student.actor, sets, config, device, max_steps=max_steps)
-        _print_table(run, episode, results, EVAL_SET_TITLES)
+        device = next(actor.parameters()).device
+        results = evaluate(actor, sets, config, device, max_steps=max_steps)
+        _print_table(source, results, EVAL_SET_TITLES)
         if gif is not None:
             shown = {EVAL_SET_TITLES.get(name, name): cases[: args.gif_attempts]
                      for name, cases in sets.items()}
-            save_attempts_gif(student.actor, shown, gif, max_steps=max_steps,
+            save_attempts_gif(actor, shown, gif, max_steps=max_steps,
                               success_radius=config.game.success_radius, device=device)
             print(f"\nGIF saved to {gif}")
     except (UserError, ConfigError) as error:

@@ -166,8 +166,9 @@ class _Section:
 @dataclass(frozen=True)
 class GameConfig(_Section):
     """The adversarial game. Every curriculum plays ``n_teachers * goals_per_teacher`` goals an
-    episode: ``teachers`` (the method), ``none`` (the student alone on random free-space goals)
-    and ``random`` (teachers act uniformly at random and never learn)."""
+    episode: ``teachers`` (the method), ``none`` (the student alone on random free-space goals,
+    within reach with ``goal_distance``) and ``random`` (teachers act uniformly at random and never
+    learn)."""
 
     SECTION: ClassVar[str] = "game"
 
@@ -199,6 +200,8 @@ class GameConfig(_Section):
     """null, or [low, high]: add U(low, high) m to each axis of a teacher's goal."""
     curriculum: str = "teachers"
     """teachers (the method), random (random teachers that never learn) or none (the student alone)."""
+    goal_distance: tuple[float, ...] | None = None
+    """null, or [low, high] (m), with curriculum none only: the student's random goals that far away and reachable."""
 
     @property
     def goals_per_episode(self) -> int:
@@ -218,10 +221,14 @@ class GameConfig(_Section):
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
         if self.goal_offset is not None:
-            ok = len(self.goal_offset) == 2 and all(math.isfinite(v) for v in self.goal_offset)
-            self._require("goal_offset", ok, "null or [low, high] of finite numbers")
-            low, high = self.goal_offset
+            low, high = self._pair("goal_offset")
             self._require("goal_offset", low <= high, "[low, high] with low <= high")
+        if self.goal_distance is not None:
+            self._require("goal_distance", self.curriculum == NO_CURRICULUM,
+                          "null unless curriculum is none (teachers set the goals otherwise)")
+            low, high = self._pair("goal_distance")
+            self._require("goal_distance", self.success_radius < low < high,
+                          "[low, high] with success_radius < low < high")
         if self.layout == "racetrack":
             warnings.warn(
                 "game.layout is racetrack, the held-out evaluation layout: training on it "
@@ -229,6 +236,13 @@ class GameConfig(_Section):
                 UserWarning,
                 stacklevel=2,
             )
+
+    def _pair(self, name: str) -> tuple[float, float]:
+        """The [low, high] key ``name``, checked to be two finite numbers."""
+        value = getattr(self, name)
+        self._require(name, len(value) == 2 and all(math.isfinite(v) for v in value),
+                      "null or [low, high] of finite numbers")
+        return value[0], value[1]
 
 
 @dataclass(frozen=True)
@@ -241,7 +255,7 @@ class CollectorConfig(_Section):
     ``processes`` splits the games over that many processes (this one and ``processes - 1``
     children, :mod:`amtc.rollout.shards`), so their physics runs on several cores; the results are
     the same for any value. Worth it with many games and a core to spare
-    (``benchmarks/collection_speed.py``)."""
+    (``benchmarks/speed/collection_speed.py``)."""
 
     SECTION: ClassVar[str] = "collector"
 
@@ -416,7 +430,9 @@ class EvalConfig(_Section):
     a goal set drawn once from ``seed`` (the same for every run, so runs are comparable).
 
     Held-out goals lie at least 2 m from their start; ``max_goal_distance`` (metres, null: no
-    bound) keeps them within reach of short attempts (``max_steps``)."""
+    bound) keeps them within reach of short attempts (``max_steps``). The test sets are drawn
+    the same way from ``test_seed``: settings have been chosen on the held-out goals, so the
+    test goals, which nothing chooses by, give the unbiased figure."""
 
     SECTION: ClassVar[str] = "eval"
 
@@ -432,13 +448,25 @@ class EvalConfig(_Section):
     """Steps the student gets per held-out attempt."""
     max_goal_distance: float | None = None
     """null, or the farthest (m) a held-out goal lies from its start (the nearest is 2 m)."""
+    test_goals: int = 50
+    """Test goals, drawn like the held-out ones from test_seed; reported, never used to choose (0: none)."""
+    test_racetrack_goals: int = 20
+    """Test goals on the racetrack, drawn from test_seed + 1 (0: none)."""
+    test_seed: int = 67890
+    """Seed of the test goals (more than 1 away from seed, so no set repeats another's draws)."""
 
     def _validate(self) -> None:
         self._positive("every_episodes", "max_steps")
         if self.max_goal_distance is not None:
             self._require("max_goal_distance", math.isfinite(self.max_goal_distance) and self.max_goal_distance > 2.0,
                           "null or a finite distance above 2.0 m (held-out goals are at least 2 m away)")
-        self._non_negative("train_goals", "racetrack_goals", "seed")
+        self._non_negative("train_goals", "racetrack_goals", "seed", "test_goals", "test_racetrack_goals", "test_seed")
+        if (self.test_goals or self.test_racetrack_goals) and abs(self.test_seed - self.seed) <= 1:
+            raise ConfigError(
+                f"eval.test_seed ({self.test_seed}) must differ from eval.seed ({self.seed}) by more than 1: "
+                f"the held-out sets are drawn from eval.seed and eval.seed + 1, the test sets from "
+                f"eval.test_seed and eval.test_seed + 1, and a test set must not repeat a held-out one"
+            )
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from tensordict import TensorDict, TensorDictBase
 from amtc.envs import layouts
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import ARENA_HALF, Layout, RandomLayout
-from amtc.envs.reachability import is_reachable
+from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import CAPTION_TEXT, draw_caption
 from amtc.envs.world import TIME_STEP, resolve_layout
 from amtc.experiment.files import UserError, atomic_write_bytes
@@ -142,7 +142,7 @@ def make_eval_cases(
     ``"racetrack"``, ``"empty"``, a :class:`RandomLayout` or boxes. Start and goal are free
     points ``margin`` clear of walls and boxes, the start heading uniform in [-pi, pi); the goal
     lies between ``min_distance`` (which must exceed ``success_radius``) and ``max_distance``
-    (None: no bound) from the start and is reachable from it (:func:`is_reachable`). A case
+    (None: no bound) from the start and is reachable from it (:func:`draw_reachable_goal`). A case
     that fails a check is drawn again, layout included, up to ``max_tries`` times.
     """
     if not (isinstance(n, int) and n > 0):
@@ -170,11 +170,8 @@ def make_eval_cases(
             boxes = source.sample(rng) if isinstance(source, RandomLayout) else source
             x, y = layouts.sample_free_point(boxes, rng, margin)
             yaw = float(rng.uniform(-math.pi, math.pi))
-            goal = layouts.sample_free_point(boxes, rng, margin)
-            distance = math.hypot(goal[0] - x, goal[1] - y)
-            if distance < min_distance or (max_distance is not None and distance > max_distance):
-                continue
-            if is_reachable(boxes, (x, y), goal):
+            goal = draw_reachable_goal(boxes, rng, (x, y), margin, min_distance, max_distance)
+            if goal is not None:
                 cases.append(EvalCase(boxes, (x, y, yaw), goal))
                 break
         else:
@@ -238,12 +235,13 @@ class EvalEnvPool:
     """The envs of evaluation, kept from one evaluation to the next (``close`` when done).
 
     Every attempt starts from a reset to its case, so which env runs it does not change its
-    result; building the PyBullet worlds anew took 0.4 s of each evaluation of 8 envs.
+    result; building the PyBullet worlds anew took 0.4 s of each evaluation of 8 envs. With
+    ``maps=False`` the envs draw no maps, for students that read the state alone.
     """
 
-    def __init__(self, num_envs: int, max_steps: int, success_radius: float):
+    def __init__(self, num_envs: int, max_steps: int, success_radius: float, maps: bool = True):
         self.max_steps, self.success_radius = max_steps, success_radius
-        self.envs = [_make_env(max_steps, success_radius) for _ in range(num_envs)]
+        self.envs = [_make_env(max_steps, success_radius, maps=maps) for _ in range(num_envs)]
 
     def take(self, count: int, max_steps: int, success_radius: float) -> list[GoalReachingEnv]:
         if (max_steps, success_radius) != (self.max_steps, self.success_radius) or count > len(self.envs):
@@ -257,9 +255,9 @@ class EvalEnvPool:
         self.envs = []
 
 
-def _make_env(max_steps: int, success_radius: float, render: bool = False) -> GoalReachingEnv:
+def _make_env(max_steps: int, success_radius: float, render: bool = False, maps: bool = True) -> GoalReachingEnv:
     return GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius,
-                           spawn_margin=_WORLD_SPAWN_MARGIN, render_mode="rgb_array" if render else None)
+                           spawn_margin=_WORLD_SPAWN_MARGIN, render_mode="rgb_array" if render else None, maps=maps)
 
 
 def _run(

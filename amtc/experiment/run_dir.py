@@ -5,6 +5,7 @@ Layout of a run folder::
     config.yaml      the resolved config (written atomically at creation; on resume only the
                      ``episodes`` extension may change it)
     metrics.csv      one row per evaluated episode, fixed columns (see ``metric_columns``)
+    trials.csv       one row per trial of every finished episode (see ``TRIAL_COLUMNS``)
     checkpoints/     episode_00000010.pt, ... each with its SHA-256 in episode_00000010.pt.sha256
     tensorboard/     event files
     run.lock         locked (``flock``) by the one process writing the run; holds its pid
@@ -35,6 +36,7 @@ logger = logging.getLogger(__name__)
 
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.csv"
+TRIALS_FILE = "trials.csv"
 CHECKPOINT_DIR = "checkpoints"
 TENSORBOARD_DIR = "tensorboard"
 LOCK_FILE = "run.lock"
@@ -51,6 +53,10 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "final_distance",
     "racetrack_final_distance",
     "steps_to_goal",
+    "test_success_rate",
+    "test_racetrack_success_rate",
+    "test_final_distance",
+    "test_racetrack_final_distance",
     "student_reward_last100",
     "teacher_reward_last100",
     "goal_distance",
@@ -67,15 +73,37 @@ METRIC_COLUMNS: tuple[str, ...] = (
 )
 """Columns of every run's metrics table; ``metric_columns`` adds one per teacher.
 ``teacher_reward_last100`` is the mean over teachers; ``goal_distance`` the mean distance of the
-goals from the start. ``collect_time``, ``store_time``, ``update_time``, ``eval_time`` and ``checkpoint_time`` are
+goals from the start. ``test_*`` are the test sets (``eval.test_goals``), which nothing is chosen
+by. ``collect_time``, ``store_time``, ``update_time``, ``eval_time`` and ``checkpoint_time`` are
 the run's seconds so far in each part of the loop (:data:`amtc.experiment.train_state.PHASES`);
 ``wall_time`` is their sum and the rest (storing trials, logging)."""
 
 TIME_COLUMNS = ("wall_time", "collect_time", "store_time", "update_time", "eval_time", "checkpoint_time")
 """The columns that measure time: the only ones two runs of one seed may differ in."""
 
-_SPLIT_COLUMNS = TIME_COLUMNS[1:]
-"""The time columns added after the first runs; a metrics table without them is widened."""
+TEST_COLUMNS = ("test_success_rate", "test_racetrack_success_rate", "test_final_distance",
+                "test_racetrack_final_distance")
+"""The test sets' columns."""
+
+LATER_COLUMNS = (*TIME_COLUMNS[1:], *TEST_COLUMNS)
+"""Columns added after the first runs: a metrics table without some of them (a run started by an
+older amtc) is widened, its rows getting empty cells there, so the run can be resumed."""
+
+TRIAL_COLUMNS: tuple[str, ...] = (
+    "episode",
+    "env_steps",
+    "teacher",
+    "trial",
+    "goal_x",
+    "goal_y",
+    "goal_distance",
+    "success",
+    "final_distance",
+    "student_steps",
+    "student_reward",
+    "teacher_reward",
+)
+"""Columns of ``trials.csv``, one row per trial (:mod:`amtc.experiment.trial_log` says what each holds)."""
 
 _CHECKPOINT_NAME = re.compile(r"^episode_(\d+)\.pt$")
 _CHECKPOINT_FILE = re.compile(r"^episode_\d+\.pt(\.sha256)?$")
@@ -113,38 +141,45 @@ def _parse(text: str) -> int | float | None:
         return float(text)
 
 
+def _widened(header: Sequence[str], lines: list[list[str]], columns: Sequence[str],
+             later: Sequence[str]) -> list[list[str]] | None:
+    """``lines`` (of ``header``) with empty cells in ``columns`` they lack, when all they lack is
+    in ``later`` and the rest is in order; None when they are a table of other columns."""
+    if list(header) != [c for c in columns if c in header] or not set(columns) - set(header) <= set(later):
+        return None
+    return [[dict(zip(header, line)).get(c, "") for c in columns] for line in lines]
+
+
 class MetricsError(UserError, ValueError):
-    """``metrics.csv`` is not a table this run wrote (not text, torn cells, other columns)."""
+    """A run's table (``metrics.csv``, ``trials.csv``) is not one this run wrote (not text, torn
+    cells, other columns)."""
 
 
-_MOVE_AWAY = "move it away: a resumed run writes back the rows its checkpoint holds"
+class EpisodeTable:
+    """A CSV table with a fixed column list, its rows in episode order (an ``episode`` column).
 
-
-class MetricsWriter:
-    """CSV of evaluation rows with a fixed column list, one row per episode.
-
-    The header is written once, when the file is new; reopening checks it. Each ``append``
-    writes one whole row, flushed and fsync'd, so a crash loses at most the row being written
-    (a torn last line is ignored on reading and dropped by ``truncate_after``). A row for the
-    episode of the last row replaces it (atomically): a run that reaches its env-step budget in
-    a batch that ended no episode evaluates again, at the same episode.
-
-    The writer keeps a copy of the rows it has written, for the checkpoints (``saved``): rows
-    the file later loses (a copy cut short, an edit) are written back on resume (``restore``).
+    The header is written once, when the file is new; reopening checks it (a table lacking only
+    ``later`` columns is widened). Rows are appended whole, flushed and fsync'd, so a crash loses
+    at most the rows being written (a torn last line is ignored on reading and dropped by
+    ``truncate_after``, which a resumed run calls with its checkpoint's episode).
     """
 
-    def __init__(self, path: str | Path, columns: Sequence[str]):
+    MOVE_AWAY = "move it away"
+    """What a damaged file's error tells the user to do."""
+
+    def __init__(self, path: str | Path, columns: Sequence[str], later: Sequence[str] = ()):
         self.path = Path(path)
         self.columns = list(columns)
+        self.later = tuple(later)
         if len(set(self.columns)) != len(self.columns) or "episode" not in self.columns:
-            raise ValueError(f"metrics columns must be unique and include 'episode', got {self.columns}")
+            raise ValueError(f"table columns must be unique and include 'episode', got {self.columns}")
         self._at = self.columns.index("episode")
         self._rows: list[list[str]] = []
         if self.path.is_file() and self.path.stat().st_size > 0:
             header, *self._rows = self._read_lines()
-            if header != self.columns and header == [c for c in self.columns if c not in _SPLIT_COLUMNS]:
-                # A run from before the time split: its rows get empty cells in the new columns.
-                self._write([[dict(zip(header, line)).get(c, "") for c in self.columns] for line in self._rows])
+            widened = None if header == self.columns else _widened(header, self._rows, self.columns, self.later)
+            if widened is not None:
+                self._write(widened)
                 header = self.columns
             if header != self.columns:
                 missing = [c for c in self.columns if c not in header]
@@ -169,69 +204,52 @@ class MetricsWriter:
         try:
             text = self.path.read_text(encoding="utf-8")
         except UnicodeDecodeError as error:
-            raise MetricsError(f"{self.path} is not a text (UTF-8) metrics table ({error}); {_MOVE_AWAY}") from None
+            raise MetricsError(f"{self.path} is not a text (UTF-8) table ({error}); {self.MOVE_AWAY}") from None
         if text and not text.endswith("\n"):
             logger.warning("%s: ignoring a torn last line %r", self.path, text[text.rfind("\n") + 1 :])
             text = text[: text.rfind("\n") + 1]
         lines = list(csv.reader(io.StringIO(text)))
         if not lines:
-            raise MetricsError(f"{self.path} has no header line; {_MOVE_AWAY}")
+            raise MetricsError(f"{self.path} has no header line; {self.MOVE_AWAY}")
         header = lines[0]
         at = header.index("episode") if "episode" in header else None
         for number, line in enumerate(lines[1:], start=2):
             if len(line) != len(header):
                 raise MetricsError(f"{self.path}, line {number}: {len(line)} cells, expected "
-                                   f"{len(header)}; {_MOVE_AWAY}")
+                                   f"{len(header)}; {self.MOVE_AWAY}")
             try:
                 cells = [_parse(cell) for cell in line]
             except ValueError:
-                raise MetricsError(f"{self.path}, line {number}: a cell is not a number; {_MOVE_AWAY}") from None
+                raise MetricsError(f"{self.path}, line {number}: a cell is not a number; {self.MOVE_AWAY}") from None
             if at is not None and not isinstance(cells[at], int):
-                raise MetricsError(f"{self.path}, line {number}: the episode is not an integer; {_MOVE_AWAY}")
+                raise MetricsError(f"{self.path}, line {number}: the episode is not an integer; {self.MOVE_AWAY}")
         return lines
 
     def _episode(self, cells: Sequence[str]) -> int:
         return int(cells[self._at])
+
+    def _cells(self, row: Mapping[str, Any]) -> list[str]:
+        """A row's cells: exactly the columns as keys; a None value leaves the cell empty."""
+        unknown = [k for k in row if k not in self.columns]
+        missing = [c for c in self.columns if c not in row]
+        if unknown or missing:
+            raise ValueError(f"row for {self.path}: unknown keys {unknown}, missing keys {missing}")
+        if isinstance(row["episode"], bool) or not isinstance(row["episode"], int):
+            raise ValueError(f"row for {self.path}: episode must be an integer, got {row['episode']!r}")
+        return [_cell(c, row[c]) for c in self.columns]
 
     def _write(self, rows: list[list[str]]) -> None:
         """Replace the file by the header and ``rows``, atomically."""
         atomic_write_bytes(self.path, self._format([self.columns, *rows]))
         self._rows = rows
 
-    def append(self, row: Mapping[str, Any]) -> None:
-        """Write one row: exactly the columns as keys; a None value leaves the cell empty. A row
-        for the episode of the last row replaces that row."""
-        unknown = [k for k in row if k not in self.columns]
-        missing = [c for c in self.columns if c not in row]
-        if unknown or missing:
-            raise ValueError(f"metrics row for {self.path}: unknown keys {unknown}, missing keys {missing}")
-        if isinstance(row["episode"], bool) or not isinstance(row["episode"], int):
-            raise ValueError(f"metrics row for {self.path}: episode must be an integer, got {row['episode']!r}")
-        cells = [_cell(c, row[c]) for c in self.columns]
-        if self._rows and self._episode(self._rows[-1]) == row["episode"]:
-            self._write([*self._rows[:-1], cells])
-            return
+    def _append(self, rows: list[list[str]]) -> None:
+        """Add whole rows at the end of the file, in one fsync'd write."""
         with open(self.path, "ab") as f:
-            f.write(self._format([cells]))
+            f.write(self._format(rows))
             f.flush()
             os.fsync(f.fileno())
-        self._rows.append(cells)
-
-    def saved(self) -> dict[str, list]:
-        """The columns and the rows written so far, as strings: what a checkpoint keeps."""
-        return {"columns": list(self.columns), "rows": [list(cells) for cells in self._rows]}
-
-    def restore(self, saved: Mapping[str, list]) -> list[int]:
-        """Write back the rows of ``saved`` (a checkpoint's copy) whose episodes the file lacks,
-        in episode order, atomically; returns their episodes. The file's own rows are kept."""
-        if list(saved["columns"]) != self.columns:
-            logger.warning("%s: the checkpoint's copy of the rows has other columns; not compared", self.path)
-            return []
-        present = {self._episode(cells) for cells in self._rows}
-        lost = [list(cells) for cells in saved["rows"] if self._episode(cells) not in present]
-        if lost:
-            self._write(sorted([*self._rows, *lost], key=self._episode))
-        return [self._episode(cells) for cells in lost]
+        self._rows.extend(rows)
 
     def rows(self) -> list[dict[str, int | float | None]]:
         """The rows written so far, cells parsed as int, float or None (empty)."""
@@ -248,6 +266,65 @@ class MetricsWriter:
         """Episode of the last row, or None when there is none."""
         rows = self.rows()
         return None if not rows else rows[-1]["episode"]
+
+
+class MetricsWriter(EpisodeTable):
+    """``metrics.csv``: one evaluation row per episode.
+
+    A row for the episode of the last row replaces it (atomically): a run that reaches its
+    env-step budget in a batch that ended no episode evaluates again, at the same episode.
+
+    The writer keeps a copy of the rows it has written, for the checkpoints (``saved``): rows
+    the file later loses (a copy cut short, an edit) are written back on resume (``restore``).
+    """
+
+    MOVE_AWAY = "move it away: a resumed run writes back the rows its checkpoint holds"
+
+    def __init__(self, path: str | Path, columns: Sequence[str]):
+        super().__init__(path, columns, later=LATER_COLUMNS)
+
+    def append(self, row: Mapping[str, Any]) -> None:
+        """Write one row (:meth:`EpisodeTable._cells`); a row for the episode of the last row
+        replaces that row."""
+        cells = self._cells(row)
+        if self._rows and self._episode(self._rows[-1]) == row["episode"]:
+            self._write([*self._rows[:-1], cells])
+            return
+        self._append([cells])
+
+    def saved(self) -> dict[str, list]:
+        """The columns and the rows written so far, as strings: what a checkpoint keeps."""
+        return {"columns": list(self.columns), "rows": [list(cells) for cells in self._rows]}
+
+    def restore(self, saved: Mapping[str, list]) -> list[int]:
+        """Write back the rows of ``saved`` (a checkpoint's copy) whose episodes the file lacks,
+        in episode order, atomically; returns their episodes. The file's own rows are kept. A
+        copy from before some of the ``later`` columns is widened as the file was."""
+        rows = [list(cells) for cells in saved["rows"]]
+        if list(saved["columns"]) != self.columns:
+            rows = _widened(saved["columns"], rows, self.columns, self.later)
+        if rows is None:
+            logger.warning("%s: the checkpoint's copy of the rows has other columns; not compared", self.path)
+            return []
+        present = {self._episode(cells) for cells in self._rows}
+        lost = [cells for cells in rows if self._episode(cells) not in present]
+        if lost:
+            self._write(sorted([*self._rows, *lost], key=self._episode))
+        return [self._episode(cells) for cells in lost]
+
+
+class TrialsWriter(EpisodeTable):
+    """``trials.csv``: one row per trial, written episode by episode (:mod:`amtc.experiment.trial_log`)."""
+
+    MOVE_AWAY = "move it away: a resumed run starts a new one"
+
+    def __init__(self, path: str | Path):
+        super().__init__(path, TRIAL_COLUMNS)
+
+    def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
+        """Write whole rows (each exactly the columns as keys), in one fsync'd append."""
+        if rows:
+            self._append([self._cells(row) for row in rows])
 
 
 class RunNotFoundError(UserError, FileNotFoundError):
@@ -308,7 +385,7 @@ class RunLock:
 
 
 def _is_run_file(name: str) -> bool:
-    return name in (CONFIG_FILE, METRICS_FILE) or bool(_CHECKPOINT_FILE.match(name))
+    return name in (CONFIG_FILE, METRICS_FILE, TRIALS_FILE) or bool(_CHECKPOINT_FILE.match(name))
 
 
 class RunDir:
@@ -317,7 +394,7 @@ class RunDir:
     A run that writes the folder (``create``, ``open`` not ``read_only``) holds its lock
     (:class:`RunLock`) until ``close``. A folder opened ``read_only`` (for evaluation) is only
     read: nothing is created, locked or written in it, so a read-only copy of a run works, and
-    ``metrics`` is None.
+    ``metrics`` and ``trials`` are None.
     """
 
     def __init__(self, path: Path, config: Config, read_only: bool = False, lock: RunLock | None = None):
@@ -325,12 +402,14 @@ class RunDir:
         self.config = config
         self.read_only = read_only
         self.metrics: MetricsWriter | None = None
+        self.trials: TrialsWriter | None = None
         self._lock = lock
         if read_only:
             return
         self.checkpoints.mkdir(exist_ok=True)
         self.tensorboard.mkdir(exist_ok=True)
         self.metrics = MetricsWriter(self.metrics_path, metric_columns(config.game.n_teachers))
+        self.trials = TrialsWriter(self.trials_path)
 
     @property
     def config_path(self) -> Path:
@@ -339,6 +418,10 @@ class RunDir:
     @property
     def metrics_path(self) -> Path:
         return self.path / METRICS_FILE
+
+    @property
+    def trials_path(self) -> Path:
+        return self.path / TRIALS_FILE
 
     @property
     def checkpoints(self) -> Path:
@@ -487,8 +570,10 @@ def _read_run_config(path: Path) -> Config:
 
 
 def _clear_attempt(path: Path) -> None:
-    """Remove what an attempt without a checkpoint left: its metrics rows and TensorBoard events."""
+    """Remove what an attempt without a checkpoint left: its metrics and trials rows and
+    TensorBoard events."""
     (path / METRICS_FILE).unlink(missing_ok=True)
+    (path / TRIALS_FILE).unlink(missing_ok=True)
     tensorboard = path / TENSORBOARD_DIR
     if tensorboard.is_dir():
         for events in tensorboard.rglob("events.out.tfevents.*"):

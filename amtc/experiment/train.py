@@ -12,7 +12,8 @@ The algorithm (``docs/method.md``), as the loop below runs it:
    updates per episode is the same for every teacher count. The student's actor loss adds the
    BC term (``bc.target``: ``policy`` or ``trace``, weight ``bc.weight``).
 4. Every ``eval.every_episodes`` episodes the student is evaluated without noise on the held-out
-   goals; one row goes to ``metrics.csv`` and TensorBoard.
+   goals and the test goals; one row goes to ``metrics.csv`` and TensorBoard. Every trial of
+   every finished episode goes to ``trials.csv`` (:mod:`amtc.experiment.trial_log`).
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ from amtc.experiment.checkpoint import (
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
+from amtc.experiment.trial_log import TrialLog
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import NStep
 from amtc.learning.replay import BatchSampler, load_buffer_state_dict, without_maps
@@ -133,7 +135,7 @@ def purge_tensorboard_after(tb: TensorboardLogger, episode: int) -> None:
 
 
 def evaluation_line(episode: int, results: dict) -> str:
-    """One log line per evaluation: the held-out and racetrack success rates and distances."""
+    """One log line per evaluation: the success rate and final distance of each set."""
     parts = [f"{EVAL_SET_TITLES[name]} success {result.success_rate:.3f} "
              f"(final distance {result.final_distance:.2f} m)" for name, result in results.items()]
     return f"episode {episode}: " + ", ".join(parts)
@@ -170,7 +172,7 @@ class _StopRequest:
 
 
 def _build(config: Config, device, cleanup: contextlib.ExitStack):
-    """The env, agents, buffers and held-out goals of a run. A value the env or a network
+    """The env, agents, buffers and held-out and test goals of a run. A value the env or a network
     rejects (a layout that cannot be drawn, a kernel that does not fit the map) is a
     ``ConfigError``: a new run meets it before its folder exists."""
     try:
@@ -179,7 +181,7 @@ def _build(config: Config, device, cleanup: contextlib.ExitStack):
         env = make_env(config)
         cleanup.callback(env.close)
         agents = make_agents(config, device)
-        eval_sets = make_eval_sets(config)
+        eval_sets = make_eval_sets(config, test=True)
         eval_pool = make_eval_pool(config)
         cleanup.callback(eval_pool.close)
     except ValueError as error:
@@ -252,6 +254,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             run = RunDir.create(out, config)
             cleanup.callback(run.close)
         assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config))
+        trial_log = TrialLog(run.trials, config.collector.num_envs)
         relabeller = make_relabeller(config)
         n_step = make_n_step(config)
         maps = reads_maps(config)
@@ -265,8 +268,10 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
                 load_buffer_state_dict(buffer, checkpoint["buffers"][group])
             env.load_state_dict(checkpoint["env"])
             assembler.load_state_dict(checkpoint["assembler"])
+            trial_log.load_state_dict(checkpoint.get("trial_log"))
             state = TrainState.from_state_dict(checkpoint["state"])
             run.metrics.truncate_after(state.episodes)
+            run.trials.truncate_after(state.episodes)
             logger.info("resuming %s after episode %d", run.path, state.episodes)
         policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
                                   config.game.n_teachers, device=device)
@@ -300,6 +305,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
                 for trial in trials:
                     store(trial, buffers, relabeller, maps, drives=config.her.traces, n_step=n_step)
                     state.record(trial, config.game.curriculum)
+                trial_log.add(trials, state.episodes, state.env_steps)
             if not state.warming_up:
                 with state.timing("update"):
                     for trial in trials:
@@ -339,7 +345,8 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
                 every = config.log.checkpoint_every_episodes
                 state.next_checkpoint = (state.episodes // every + 1) * every
                 with state.timing("checkpoint"):
-                    save_checkpoint(run, state, agents, buffers, env, assembler, policy, finished=finished)
+                    save_checkpoint(run, state, agents, buffers, env, assembler, policy, trial_log,
+                                    finished=finished)
             bar.set_postfix(success="-" if math.isnan(state.last_success) else f"{state.last_success:.2f}",
                             steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
             if finished or stop_request.requested:

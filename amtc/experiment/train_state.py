@@ -11,6 +11,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from amtc.envs.rules import has_teachers
+from amtc.experiment.builders import EVAL_SET_TITLES
 from amtc.experiment.evaluation import EvalResult
 from amtc.learning.trials import Trial
 
@@ -91,15 +92,13 @@ class TrainState:
         self.goal_distances.append(trial.record.goal_distance)
 
     def metrics_row(self, results: dict[str, EvalResult]) -> dict:
-        train_result, track = results["train"], results.get("racetrack")
+        """The metrics row of an evaluation; ``results`` by set (``make_eval_sets``), a set it
+        lacks leaving its cells empty."""
+        train_result = results["train"]
         row = {
             "episode": self.episodes, "env_steps": self.env_steps,
             "teacher_env_steps": self.teacher_steps, "student_env_steps": self.student_steps,
             "gradient_steps": self.gradient_steps, "wall_time": round(self.wall_time, 3),
-            "success_rate": train_result.success_rate,
-            "racetrack_success_rate": track.success_rate if track else None,
-            "final_distance": train_result.final_distance,
-            "racetrack_final_distance": track.final_distance if track else None,
             "steps_to_goal": None if math.isnan(train_result.steps_to_goal) else train_result.steps_to_goal,
             "student_reward_last100": _mean(self.student_rewards),
             "teacher_reward_last100": _mean(v for q in self.teacher_rewards for v in q),
@@ -111,6 +110,11 @@ class TrainState:
             "loss_teacher_critic": _mean(self.losses["teacher_loss_qvalue"]),
             **{f"{phase}_time": round(seconds, 3) for phase, seconds in self.phase_times.items()},
         }
+        for name in EVAL_SET_TITLES:
+            prefix = "" if name == "train" else f"{name}_"
+            result = results.get(name)
+            row[f"{prefix}success_rate"] = None if result is None else result.success_rate
+            row[f"{prefix}final_distance"] = None if result is None else result.final_distance
         for k, rewards in enumerate(self.teacher_rewards):
             row[f"teacher_{k}_reward_last100"] = _mean(rewards)
         return row

@@ -3,7 +3,7 @@
 ``TD3Loss`` keeps each network's parameters in a ``TensorDictParams`` and swaps them into the
 module (``to_module``) on every forward: the target actor, the twin critics one after the other,
 the target critics, the actor. With this project's small networks that bookkeeping cost more
-than the arithmetic (``benchmarks/update_speed.py``). :class:`BoundTD3Losses` computes the same
+than the arithmetic (``benchmarks/speed/update_speed.py``). :class:`BoundTD3Losses` computes the same
 losses from the same tensors, the loss module's own parameters, targets and value estimator:
 
 - each network runs in its functional form (:func:`amtc.learning.networks.run_layers`) on the

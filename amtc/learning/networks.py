@@ -20,7 +20,7 @@ Two presets (``NetworkSpec``). Sizes for a 75 x 75 map, C channels, state size S
     state MLP  S (+2 in the critic) -> 64
     head       1664 -> 256 -> 256 -> 2 (actor) or 1 (critic)
 
-``LIGHT``, the CPU default, chosen by measurement (``benchmarks/update_speed.py``, 1 thread of
+``LIGHT``, the CPU default, chosen by measurement (``benchmarks/speed/update_speed.py``, 1 thread of
 the 2-core dev machine): a student TD3 update takes about 0.72 s with ``PAPER`` at batch 512 and
 65-80 ms with ``LIGHT`` at batch 128, about 10x cheaper, while the encoder still covers the whole
 75 x 75 map::

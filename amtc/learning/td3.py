@@ -153,7 +153,7 @@ class TD3Agent:
         bc_loss: a ``BCLoss`` over this ``actor``, or None for no behaviour cloning.
         vmap_critics: run the twin critics through ``torch.vmap`` (TorchRL's default) instead of
             a loop. Off by default: on this CPU, vmapped convolutions made a whole update about 1.9x
-            slower (measured with an earlier form of benchmarks/update_speed.py); worth
+            slower (measured with an earlier form of benchmarks/speed/update_speed.py); worth
             re-measuring on a GPU. Only the TorchRL path (``fast=False``) reads it.
         fast: compute the losses with :class:`amtc.learning.fast_step.BoundTD3Losses`
             (``bound_losses``: the same numbers as ``TD3Loss`` to the bit, without its per-forward

@@ -18,6 +18,7 @@ Buffers are TorchRL ``TensorDictReplayBuffer`` s on ``LazyTensorStorage`` (maps 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -29,7 +30,7 @@ from amtc.learning.replay import without_maps
 
 @dataclass
 class TrialRecord:
-    """What one finished trial tells the logger."""
+    """What one finished trial tells the logger (and ``trials.csv``)."""
 
     teacher_index: int
     success: bool
@@ -38,6 +39,18 @@ class TrialRecord:
     goal_distance: float
     student_steps: int
     teacher_steps: int
+    game: int = 0
+    """The game (of the collector's batch) that played it."""
+    trial: int = 0
+    """Its index in its episode."""
+    ends_episode: bool = False
+    """Whether it was the last trial of its episode."""
+    start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The student's start pose (x, y, yaw in rad)."""
+    goal: tuple[float, float] = (0.0, 0.0)
+    """The goal (x, y)."""
+    final_distance: float = 0.0
+    """The student's distance to the goal when its attempt ended (m)."""
 
 
 @dataclass
@@ -68,8 +81,9 @@ def _transitions(rows: TensorDict, group: str, reward: torch.Tensor, terminated:
     )
 
 
-def split_trial(rows: TensorDict) -> Trial:
-    """Transitions of one complete trial: ``rows`` [L] in time order, the last ending it."""
+def split_trial(rows: TensorDict, game: int = 0) -> Trial:
+    """Transitions of one complete trial: ``rows`` [L] in time order, the last ending it, played
+    by ``game``."""
     end = rows[-1]
     teacher_mask = rows["phase"] == TEACHER_PHASE
     student_rows = rows[~teacher_mask]
@@ -83,8 +97,8 @@ def split_trial(rows: TensorDict) -> Trial:
         terminated=last & success, truncated=last & (not success),
     )
     student["teacher_index"] = student_rows["teacher_index"]
-    goal = student_rows[0]["student", "state"][7:9]
-    start = student_rows[0]["student", "state"][:2]
+    first = student_rows[0]["student", "state"]
+    goal, start = first[7:9], first[:2]
     teacher = trace = None
     n_teacher = teacher_rows.shape[0]
     if n_teacher:
@@ -115,6 +129,12 @@ def split_trial(rows: TensorDict) -> Trial:
         goal_distance=float(torch.linalg.vector_norm(goal - start).item()),
         student_steps=length,
         teacher_steps=n_teacher,
+        game=game,
+        trial=int(end["trial"].item()),
+        ends_episode=bool(end["next", "episode_done"].item()),
+        start=(float(first[0]), float(first[1]), float(first[4]) * math.pi),
+        goal=(float(goal[0]), float(goal[1])),
+        final_distance=float(end["next", "final_distance"].item()),
     )
     return Trial(teacher, student, trace, record)
 
@@ -146,7 +166,7 @@ class TrialAssembler:
             for end in ends:
                 chunks = [*self._pending[game], rows[start : end + 1]]
                 self._pending[game] = []
-                trials.append(split_trial(torch.cat(chunks) if len(chunks) > 1 else chunks[0]))
+                trials.append(split_trial(torch.cat(chunks) if len(chunks) > 1 else chunks[0], game))
                 start = end + 1
             if start < rows.shape[0]:
                 self._pending[game].append(rows[start:].clone())

@@ -1,7 +1,7 @@
 """A lean TorchRL env that steps several teacher-student games in lock-step.
 
 TorchRL's generic ``PettingZooWrapper`` steps one game and builds every agent's observation each
-turn; ``benchmarks/collection_speed.py`` measures it against this adapter. Here one env step
+turn; ``benchmarks/speed/collection_speed.py`` measures it against this adapter. Here one env step
 advances every game by one turn of whichever agent's turn it is, through the games' own AEC API
 (``observe``, ``step``, ``rewards``, ``infos``), so a single batched network call per group
 serves all games.

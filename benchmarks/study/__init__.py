@@ -1,0 +1,1 @@
+"""The teacher-count study: sweeps of presets x seeds (local or on Ray), their statistics and figures."""
