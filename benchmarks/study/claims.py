@@ -111,13 +111,13 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("Q3", "Relabelling adds to the paper's method: 1x4 beats no-her (the method as written).",
           (Comparison("1x4", "no-her", "test"),)),
 )
-"""Issue #31's claims C1-C4 and its three questions beyond the paper."""
+"""The study's claims C1-C4 (the paper's) and its three questions beyond the paper."""
 
 
 REQUIRED_PAIRS: tuple[tuple[str, str], ...] = (
     ("4x1", "1x4"), ("2x2", "1x4"), ("1x4", "no-bc"), ("1x4", "random-teacher"), ("1x4", "no-her"),
 )
-"""Comparisons the issue asks for beside every condition's over ``no-curriculum``."""
+"""Comparisons the study reports beside every condition's over ``no-curriculum``."""
 BASELINE = "no-curriculum"
 
 

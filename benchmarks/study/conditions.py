@@ -67,7 +67,7 @@ STUDY_CONDITIONS: tuple[Condition, ...] = (
               "no teachers: the student alone on random goals 2-5 m away (as the held-out goals), with the base's "
               "relabelling", ("game.curriculum=none", "bc.weight=0", "game.goal_distance=[2.0,5.0]")),
 )
-"""The study's conditions (issue #31), in the order its tables and figures list them."""
+"""The study's conditions, in the order its tables and figures list them."""
 
 
 def study_condition(name: str) -> Condition:
