@@ -1,4 +1,5 @@
-"""benchmarks.learning.learning_speed: the threshold and ratio figures, and a short real run of the harness."""
+"""benchmarks.learning.learning_speed: the medians, thresholds and the ratio against the strongest peer,
+and a short real run of the harness that resumes without rerunning."""
 
 import csv
 import json
@@ -8,20 +9,19 @@ from PIL import Image
 
 from benchmarks.learning.learning_speed import (
     AMTC,
-    SB3,
     Point,
     first_reaching,
     main,
     markdown,
-    ratio_line,
+    median_curve,
     read_curve,
     summarise,
 )
 
 
 def curve(*points):
-    """Points from (wall_time, env_steps, success) triples."""
-    return [Point(float(t), int(steps), float(success), None) for t, steps, success in points]
+    """Points from (wall_time, env_steps, test success) triples; the held-out success is the test's."""
+    return [Point(float(t), int(steps), float(success), float(success), None) for t, steps, success in points]
 
 
 def test_first_reaching_takes_the_first_evaluation_at_or_above_the_threshold():
@@ -33,21 +33,36 @@ def test_first_reaching_takes_the_first_evaluation_at_or_above_the_threshold():
     assert first_reaching([], 0.5) is None
 
 
-def test_the_ratio_is_amtcs_time_to_sb3s_final_success_over_sb3s_time():
-    amtc = curve((60, 9000, 0.2), (240, 40000, 0.62), (300, 50000, 0.4), (600, 90000, 0.9))
-    sb3 = curve((100, 5000, 0.3), (400, 20000, 0.7), (600, 30000, 0.6))
-    summary = summarise({AMTC: amtc, SB3: sb3})
-    ratio = summary["amtc_time_to_sb3_final"]
-    assert ratio == {"sb3_final_success": 0.6, "sb3_wall_time": 600.0, "amtc_wall_time": 240.0, "ratio": 0.4}
-    assert summary[SB3]["final"]["success"] == 0.6 and summary[SB3]["best_success"] == 0.7
-    assert summary[SB3]["reached"]["0.5"]["wall_time"] == 400.0 and summary[SB3]["reached"]["0.8"] is None
-    assert summary[AMTC]["reached"]["0.8"] == {"wall_time": 600.0, "env_steps": 90000, "success": 0.9,
-                                               "racetrack": None, "student_env_steps": None}
-    assert "Ratio: 0.40" in ratio_line(ratio, 600.0)
+def test_medians_over_seeds_count_a_seed_that_never_reached_as_later_than_any():
+    curves = {AMTC: {0: curve((100, 10, 0.5), (200, 20, 0.9)), 1: curve((300, 30, 0.5), (400, 40, 0.7)),
+                     2: curve((50, 5, 0.2), (600, 60, 0.4))}}
+    part = summarise(curves)["learners"][AMTC]
+    assert part["median"]["test"] == 0.7
+    assert part["median"]["reached"]["0.5"] == {"wall_time": 300.0, "env_steps": 30.0}  # 100, 300, never
+    assert part["median"]["reached"]["0.8"] == {"wall_time": None, "env_steps": None}  # 200, never, never
+    assert summarise(curves)["strongest_peer"] is None and summarise(curves)["ratio"] is None
 
-    never = summarise({AMTC: curve((60, 9000, 0.2), (600, 90000, 0.5)), SB3: sb3})
-    assert never["amtc_time_to_sb3_final"]["ratio"] is None
-    assert "Ratio: not reached" in ratio_line(never["amtc_time_to_sb3_final"], 600.0)
+
+def test_the_ratio_is_taken_against_the_peer_with_the_best_median_final_test_success():
+    amtc = {0: curve((60, 9000, 0.4), (240, 30000, 0.7)), 1: curve((60, 9000, 0.65), (300, 40000, 0.8))}
+    weak = {0: curve((600, 30000, 0.3)), 1: curve((600, 30000, 0.2))}
+    strong = {0: curve((400, 20000, 0.7), (720, 40000, 0.6)), 1: curve((720, 40000, 0.7))}
+    summary = summarise({AMTC: amtc, "td3-zoo": weak, "sac-zoo": strong})
+    assert summary["strongest_peer"] == "sac-zoo"
+    seeds = summary["ratio"]["seeds"]
+    assert seeds[0] == {"rival_final_test": 0.6, "rival_wall_time": 720.0, "amtc_wall_time": 240.0,
+                        "ratio": pytest.approx(1 / 3)}
+    assert seeds[1]["ratio"] == pytest.approx(300 / 720)
+    assert summary["ratio"]["median"] == pytest.approx((1 / 3 + 300 / 720) / 2)
+    never = summarise({AMTC: {0: curve((60, 9000, 0.1))}, "td3-zoo": {0: curve((600, 30000, 0.5))}})
+    assert never["ratio"]["seeds"][0]["ratio"] is None and never["ratio"]["median"] is None
+
+
+def test_the_median_curve_holds_each_seeds_latest_evaluation_where_every_seed_has_one():
+    grid, middle = median_curve([curve((10, 1, 0.0), (30, 3, 1.0)), curve((20, 2, 0.5), (40, 4, 0.5)),
+                                 curve((20, 2, 0.2), (50, 5, 0.9))], "wall_time", points=3)
+    assert list(grid) == [20.0, 25.0, 30.0]
+    assert list(middle) == [0.2, 0.2, 0.5]
 
 
 def _rows(path):
@@ -62,47 +77,52 @@ def _table(text, heading):
     return [[cell.strip() for cell in row.strip("|").split("|")] for row in rows[1:]]
 
 
-def test_a_short_run_writes_the_table_figure_and_raw_data_and_they_agree(tmp_path):
+def test_a_short_run_writes_the_table_figure_and_raw_data_agrees_and_resumes(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
-    out = tmp_path / "results"
-    code = main(["--minutes", "0.2", "--seed", "3", "--out", str(out), "--amtc-config", "smoke",
-                 "--sb3-eval-every-steps", "100", "--sb3-eval-every-seconds", "4", "episodes=100000"])
-    assert code == 0
-    names = ["learning_speed.md", "learning_speed.png", "learning_speed.json", "learning_speed_amtc.csv",
-             "learning_speed_sb3.csv", "learning_speed_amtc_config.yaml"]
-    assert all((out / name).is_file() for name in names)
+    out, work = tmp_path / "results", tmp_path / "work"
+    arguments = ["--minutes", "0.2", "--seeds", "3", "--peers", "td3-net64", "--out", str(out), "--work", str(work),
+                 "--amtc-config", "smoke", "--sb3-eval-every-steps", "100", "--sb3-eval-every-seconds", "4",
+                 "episodes=100000"]
+    assert main(arguments) == 0
+    raw = out / "raw"
+    assert all((out / name).is_file() for name in ("learning_speed.md", "learning_speed.png", "learning_speed.json"))
+    assert all((raw / name).is_file() for name in ("amtc_seed3.csv", "amtc_seed3_config.yaml", "amtc_seed3.json",
+                                                   "td3-net64_seed3.csv", "td3-net64_seed3.json"))
     assert Image.open(out / "learning_speed.png").size[0] > 500
-    amtc, sb3 = _rows(out / "learning_speed_amtc.csv"), _rows(out / "learning_speed_sb3.csv")
-    assert amtc and sb3
-    assert "seed: 3" in (out / "learning_speed_amtc_config.yaml").read_text()
+    amtc, sb3 = _rows(raw / "amtc_seed3.csv"), _rows(raw / "td3-net64_seed3.csv")
+    assert amtc and sb3 and "test_success_rate" in sb3[0]
+    assert "seed: 3" in (raw / "amtc_seed3_config.yaml").read_text()
 
     text = (out / "learning_speed.md").read_text()
     every = _table(text, "## Every evaluation")
-    expected = [["amtc", f"{float(r['wall_time']):.1f}", f"{r['env_steps']} ({r['student_env_steps']})",
-                 f"{float(r['success_rate']):.2f}", f"{float(r['racetrack_success_rate']):.2f}"] for r in amtc]
-    expected += [["SB3 TD3 + HER", f"{float(r['wall_time']):.1f}", r["env_steps"],
-                  f"{float(r['success_rate']):.2f}", f"{float(r['racetrack_success_rate']):.2f}"] for r in sb3]
+    expected = [["amtc", "3", f"{float(r['wall_time']):.1f}", f"{r['env_steps']} ({r['student_env_steps']})",
+                 f"{float(r['test_success_rate']):.2f}", f"{float(r['success_rate']):.2f}",
+                 f"{float(r['test_racetrack_success_rate']):.2f}"] for r in amtc]
+    expected += [["SB3 TD3 + HER (td3-net64)", "3", f"{float(r['wall_time']):.1f}", r["env_steps"],
+                  f"{float(r['test_success_rate']):.2f}", f"{float(r['success_rate']):.2f}",
+                  f"{float(r['test_racetrack_success_rate']):.2f}"] for r in sb3]
     assert every == expected
-
-    summary_rows = _table(text, "| learner | evaluations")
-    for cells, rows in zip(summary_rows[:2], (amtc, sb3)):
-        last = rows[-1]
-        assert cells[1] == str(len(rows))
-        assert cells[2] == f"{float(last['success_rate']):.2f}"
-        assert cells[3] == f"{max(float(r['success_rate']) for r in rows):.2f}"
-        assert cells[5].startswith(f"{float(last['wall_time']):.1f} s / {last['env_steps']}")
-        for threshold, cell in zip((0.5, 0.8), cells[6:8]):
-            hit = next((r for r in rows if float(r["success_rate"]) >= threshold), None)
-            assert cell == "not reached" if hit is None else cell.startswith(f"{float(hit['wall_time']):.1f} s /")
+    finals = _table(text, "| learner | seeds | test success")
+    for cells, rows in zip(finals, (amtc, sb3)):
+        assert cells[1] == "3" and cells[2].startswith(f"{float(rows[-1]['test_success_rate']):.2f}")
 
     figures = json.loads((out / "learning_speed.json").read_text())
-    curves = {AMTC: read_curve(out / "learning_speed_amtc.csv"), SB3: read_curve(out / "learning_speed_sb3.csv")}
+    curves = {AMTC: {3: read_curve(raw / "amtc_seed3.csv")}, "td3-net64": {3: read_curve(raw / "td3-net64_seed3.csv")}}
     assert figures["summary"] == json.loads(json.dumps(summarise(curves)))
-    assert markdown(curves, figures["summary"], figures["record"]) == text
+    assert figures["summary"]["strongest_peer"] == "td3-net64"
+
+    before = (raw / "amtc_seed3.csv").read_text()
+    capsys.readouterr()
+    assert main(arguments) == 0
+    assert "0 of 2 learners to run" in capsys.readouterr().err
+    assert (raw / "amtc_seed3.csv").read_text() == before
+    assert markdown(curves, figures["summary"], figures["record"]) == (out / "learning_speed.md").read_text()
 
 
 @pytest.mark.parametrize("arguments, message", [(["--minutes", "0"], "--minutes must be positive"),
-                                                (["--amtc-config", "no-such-preset"], "no-such-preset")])
+                                                (["--amtc-config", "no-such-preset"], "no-such-preset"),
+                                                (["--seeds", "1", "1"], "--seeds must be distinct"),
+                                                (["--peers", "td3-best"], "unknown peer 'td3-best'")])
 def test_bad_arguments_are_refused_before_anything_runs(arguments, message, tmp_path, capsys):
     out = tmp_path / "results"
     assert main([*arguments, "--out", str(out)]) == 2

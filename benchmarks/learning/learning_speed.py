@@ -1,35 +1,41 @@
-"""Side by side, for the same wall time: amtc's default run and SB3's TD3 + HER on the same
-held-out goals. How fast does each learn, in env steps and in seconds?
+"""Side by side on one budget of wall time: amtc's default run and the SB3 peers at their best
+(TD3 + HER and SAC + HER as tuned by :mod:`benchmarks.learning.peer_tuning`), several seeds each,
+scored on the fresh test set. Who is ahead, and when?
 
-``python -m benchmarks.learning.learning_speed [--minutes 12] [--seed 0]
-[--out benchmarks/results/learning] [--amtc-config PRESET] [--note TEXT] [key=value ...]``
+``python -m benchmarks.learning.learning_speed [--minutes 12] [--seeds 0 1 2] [--peers NAME ...]
+[--jobs 2] [--out DIR] [--work DIR] [--amtc-config PRESET] [--note TEXT] [key=value ...]``
 
-- amtc: ``python -m amtc.train --config PRESET seed=S key=value ...`` as the preset says (its own
-  evaluations land in its ``metrics.csv``), stopped (SIGINT, a clean stop) ``--minutes`` after
-  its run folder appears, unless it finished first.
-- SB3: :mod:`benchmarks.learning.sb3_her`, TD3 + ``HerReplayBuffer`` on
-  ``GoalReachingEnv(observation_format="goal_dict")`` with goals drawn like the run's held-out
-  ones, evaluated with the same function on exactly the run's held-out sets
-  (:func:`amtc.experiment.builders.make_eval_sets` of the same config); it stops itself after
-  ``--minutes``.
-- Both start at once, one process each with one torch thread, so on 2 cores each has one. Each
-  clock starts when its learner's setup is done and counts its evaluations; when the time is up
-  each finishes the step (SB3) or batch (amtc) in progress and the evaluation then due.
-- Figures: held-out success against env steps (amtc's count the teachers' steps; a dashed line
-  shows the student's alone) and against wall time; the wall time and env steps at which each
-  first reached 0.5 and 0.8 ("not reached" otherwise); and amtc's wall time to first reach SB3's
-  final success divided by SB3's wall time (the goal: at most 0.5).
+- **amtc**: ``python -m amtc.train --config PRESET seed=S threads=1 key=value ...``, stopped (SIGINT,
+  a clean stop) ``--minutes`` after its run folder appears, unless it ended first. For a budget
+  longer than the preset's run, pass ``episodes=N``: nothing in training depends on the number of
+  episodes but where it ends.
+- **Peers** (``--peers``, default :data:`~benchmarks.learning.peer_configs.BEST`):
+  :mod:`benchmarks.learning.sb3_her` with ``--evaluate held-out``, evaluated with the same function
+  on exactly the run's held-out and test sets; each stops itself after ``--minutes``.
+- Each (learner, seed) is one process with one torch thread, ``--jobs`` of them at once (2 on the
+  2 cores), so each has one core. Each clock starts when its learner's setup is done and counts its
+  evaluations; when the time is up each finishes the step (SB3) or batch (amtc) in progress and the
+  evaluation then due.
+- **Scores**: test success (``test_success_rate``: the goals drawn like the held-out ones from
+  ``eval.test_seed``; no setting of amtc or of a peer was chosen on them), with the held-out and the
+  test racetrack success beside it. Per learner: the median over seeds of the final figures, and of
+  the wall time and env steps at which test success first reached 0.5 and 0.8 (a seed that never
+  did counts as later than any; the median is "not reached" when half the seeds or more did not).
+- **The ratio**, against the strongest peer (the highest median final test success): for each seed,
+  amtc's wall time to first reach that peer's final test success divided by the peer's wall time,
+  and the median over seeds. Below 1, amtc gets there first.
+- **Figure**: test success against env steps (amtc's count the teachers' steps) and against wall time,
+  each seed a thin line and the median over seeds a thick one.
 
-Nothing in ``--out`` changes until both runs have ended; then it gets ``learning_speed.md`` (the
-table), ``learning_speed.png``, ``learning_speed.json`` (the figures), and the raw data:
-``learning_speed_amtc.csv`` (the run's ``metrics.csv``), ``learning_speed_amtc_config.yaml``,
-``learning_speed_sb3.csv`` and both logs. Needs the ``bench`` extra (``pip install -e ".[bench]"``).
+Each (learner, seed) lands in ``--out/raw/`` as soon as it ends (``LEARNER_seedS.csv``, its record,
+amtc's config), so an interrupted comparison goes on with the runs still missing when run again
+(one cut short starts over); ``learning_speed.md``, ``.png`` and ``.json`` are written once none is
+missing. Needs the ``bench`` extra (``pip install -e ".[bench]"``).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import datetime
 import json
@@ -37,55 +43,55 @@ import os
 import shlex
 import shutil
 import signal
-import subprocess
 import sys
-import tempfile
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from statistics import median
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
+import numpy as np
 
 from amtc.experiment.config import ConfigError, load_config
 from amtc.experiment.files import atomic_write_bytes
+from benchmarks.learning.peer_configs import BEST, label, peer
+from benchmarks.learning.processes import Learner, LearnerFailed, run_learners
 
 THRESHOLDS = (0.5, 0.8)
-AMTC, SB3 = "amtc", "sb3"
-LABELS = {AMTC: "amtc", SB3: "SB3 TD3 + HER"}
+AMTC = "amtc"
 PREFIX = "learning_speed"
-DEFAULT_OUT = "benchmarks/results/learning"
-"""Where the files go without ``--out`` (relative to the folder the command runs in)."""
-STOP_GRACE_S = 300.0
-"""How long a stopped amtc run may take to save its checkpoint and exit."""
-STARTUP_LIMIT_S = 600.0
-"""How long a learner may take to start before the benchmark gives up on it."""
-POLL_S = 0.2
+DEFAULT_OUT = "benchmarks/results/learning/peers/minutes12"
+DEFAULT_WORK = "runs/learning_speed"
 
 
 class BenchmarkError(Exception):
-    """A learner failed or the output folder cannot be written: the message says which."""
+    """Bad arguments, or an output folder that cannot be written: the message says which."""
 
 
 @dataclass(frozen=True)
 class Point:
-    """One evaluation: the learner's clock (s), its env steps, its held-out success rates."""
+    """One evaluation: the learner's clock (s), its env steps, its success rates."""
 
     wall_time: float
     env_steps: int
-    success: float
-    racetrack: float | None
+    test: float
+    held_out: float
+    test_racetrack: float | None
     student_env_steps: int | None = None
+
+
+def display_name(learner: str) -> str:
+    return "amtc" if learner == AMTC else label(learner)
 
 
 # Curves ----------------------------------------------------------------------------------------
 
 
-def _number(value: str) -> float | None:
-    return None if value in ("", "None") else float(value)
+def _number(value: str | None) -> float | None:
+    return None if value in (None, "", "None") else float(value)
 
 
 def read_curve(path: str | Path) -> list[Point]:
@@ -93,40 +99,70 @@ def read_curve(path: str | Path) -> list[Point]:
     points = []
     with open(path, newline="") as handle:
         for row in csv.DictReader(handle):
-            student = row.get("student_env_steps")
-            points.append(Point(float(row["wall_time"]), int(float(row["env_steps"])), float(row["success_rate"]),
-                                _number(row.get("racetrack_success_rate", "")),
-                                None if student in (None, "") else int(float(student))))
+            student = _number(row.get("student_env_steps"))
+            points.append(Point(float(row["wall_time"]), int(float(row["env_steps"])), float(row["test_success_rate"]),
+                                float(row["success_rate"]), _number(row.get("test_racetrack_success_rate")),
+                                None if student is None else int(student)))
     return sorted(points, key=lambda point: point.wall_time)
 
 
 def first_reaching(curve: Sequence[Point], threshold: float) -> Point | None:
-    """The first evaluation whose held-out success is at least ``threshold``; None if none is."""
-    return next((point for point in curve if point.success >= threshold), None)
+    """The first evaluation whose test success is at least ``threshold``; None if none is."""
+    return next((point for point in curve if point.test >= threshold), None)
 
 
-def summarise(curves: dict[str, list[Point]]) -> dict:
-    """Final and best success, the thresholds' times and steps, and the ratio the goal is set on."""
-    summary: dict = {}
-    for name, curve in curves.items():
-        final = curve[-1] if curve else None
-        summary[name] = {
-            "evaluations": len(curve),
-            "final": None if final is None else vars(final),
-            "best_success": max((point.success for point in curve), default=None),
-            "reached": {str(threshold): None if (point := first_reaching(curve, threshold)) is None
-                        else vars(point) for threshold in THRESHOLDS},
-        }
-    sb3_final = curves[SB3][-1] if curves[SB3] else None
-    ratio = None
-    if sb3_final is not None:
-        matched = first_reaching(curves[AMTC], sb3_final.success)
-        ratio = {"sb3_final_success": sb3_final.success, "sb3_wall_time": sb3_final.wall_time,
-                 "amtc_wall_time": None if matched is None else matched.wall_time,
-                 "ratio": None if matched is None or sb3_final.wall_time <= 0
-                 else matched.wall_time / sb3_final.wall_time}
-    summary["amtc_time_to_sb3_final"] = ratio
+def _median_or_none(values: Sequence[float | None]) -> float | None:
+    """The median, where None (never) is later than any value; None when the median is a None."""
+    ordered = sorted(values, key=lambda value: (value is None, value or 0.0))
+    middle = ordered[(len(ordered) - 1) // 2: len(ordered) // 2 + 1]
+    return None if not ordered or any(value is None for value in middle) else float(np.mean(middle))
+
+
+def summarise(curves: dict[str, dict[int, list[Point]]]) -> dict:
+    """Per learner: each seed's final and best figures and threshold times, and their medians; the
+    strongest peer and the ratio against it."""
+    summary: dict = {"learners": {}}
+    for name, seeds in curves.items():
+        per_seed = {}
+        for seed, curve in seeds.items():
+            final = curve[-1]
+            per_seed[seed] = {
+                "evaluations": len(curve), "final": vars(final), "best_test": max(point.test for point in curve),
+                "reached": {str(threshold): None if (point := first_reaching(curve, threshold)) is None
+                            else vars(point) for threshold in THRESHOLDS}}
+        finals = [part["final"] for part in per_seed.values()]
+        summary["learners"][name] = {
+            "seeds": per_seed,
+            "median": {
+                "test": median(final["test"] for final in finals),
+                "held_out": median(final["held_out"] for final in finals),
+                "test_racetrack": (None if any(final["test_racetrack"] is None for final in finals)
+                                   else median(final["test_racetrack"] for final in finals)),
+                "env_steps": median(final["env_steps"] for final in finals),
+                "wall_time": median(final["wall_time"] for final in finals),
+                "reached": {key: {unit: _median_or_none([None if part["reached"][key] is None
+                                                         else part["reached"][key][unit] for part in per_seed.values()])
+                                  for unit in ("wall_time", "env_steps")}
+                            for key in map(str, THRESHOLDS)}}}
+    peers = [name for name in curves if name != AMTC]
+    strongest = max(peers, key=lambda name: summary["learners"][name]["median"]["test"]) if peers else None
+    summary["strongest_peer"] = strongest
+    summary["ratio"] = None if strongest is None else ratio_against(curves[AMTC], curves[strongest])
     return summary
+
+
+def ratio_against(amtc: dict[int, list[Point]], rival: dict[int, list[Point]]) -> dict:
+    """For each seed both have: amtc's wall time to reach the rival's final test success over the
+    rival's wall time; and the median over seeds (None, "not reached", where amtc never did)."""
+    per_seed = {}
+    for seed in sorted(set(amtc) & set(rival)):
+        target = rival[seed][-1]
+        matched = first_reaching(amtc[seed], target.test)
+        per_seed[seed] = {"rival_final_test": target.test, "rival_wall_time": target.wall_time,
+                          "amtc_wall_time": None if matched is None else matched.wall_time,
+                          "ratio": None if matched is None or target.wall_time <= 0
+                          else matched.wall_time / target.wall_time}
+    return {"seeds": per_seed, "median": _median_or_none([part["ratio"] for part in per_seed.values()])}
 
 
 # Report ----------------------------------------------------------------------------------------
@@ -136,98 +172,106 @@ def _rate(value: float | None) -> str:
     return "-" if value is None else f"{value:.2f}"
 
 
-def _seconds(value: float) -> str:
-    return f"{value:.1f}"
-
-
-def _steps(point: dict | Point, with_student: bool) -> str:
+def _steps(point: dict | Point) -> str:
     data = vars(point) if isinstance(point, Point) else point
     text = f"{data['env_steps']}"
-    if with_student and data.get("student_env_steps") is not None:
+    if data.get("student_env_steps") is not None:
         text += f" ({data['student_env_steps']})"
     return text
 
 
-def _reached(point: dict | None, with_student: bool) -> str:
-    if point is None:
-        return "not reached"
-    return f"{_seconds(point['wall_time'])} s / {_steps(point, with_student)}"
+def _reached(reached: dict, seeds: int, per_seed: dict) -> str:
+    hits = sum(part is not None for part in per_seed)
+    if reached["wall_time"] is None:
+        return f"not reached ({hits}/{seeds} seeds)"
+    return f"{reached['wall_time']:.0f} s / {reached['env_steps']:.0f} ({hits}/{seeds} seeds)"
 
 
-def ratio_line(ratio: dict | None, budget_s: float) -> str:
-    if ratio is None:
-        return "SB3 made no evaluation: no ratio."
-    target = _rate(ratio["sb3_final_success"])
-    if ratio["amtc_wall_time"] is None:
-        return (f"amtc did not reach SB3's final held-out success ({target}) within {_seconds(budget_s)} s; "
-                f"SB3 took {_seconds(ratio['sb3_wall_time'])} s. Ratio: not reached (goal: at most 0.5).")
-    return (f"amtc first reached SB3's final held-out success ({target}) after "
-            f"{_seconds(ratio['amtc_wall_time'])} s; SB3 took {_seconds(ratio['sb3_wall_time'])} s. "
-            f"Ratio: {ratio['ratio']:.2f} (goal: at most 0.5).")
+def ratio_lines(summary: dict) -> list[str]:
+    strongest, ratio = summary["strongest_peer"], summary["ratio"]
+    if strongest is None:
+        return ["No peer ran: no ratio."]
+    lines = [f"Strongest peer: {display_name(strongest)} (median final test success "
+             f"{_rate(summary['learners'][strongest]['median']['test'])}).", ""]
+    for seed, part in ratio["seeds"].items():
+        reach = ("never reached it" if part["amtc_wall_time"] is None
+                 else f"first reached it after {part['amtc_wall_time']:.0f} s (ratio {part['ratio']:.2f})")
+        lines.append(f"- seed {seed}: the peer ended at {_rate(part['rival_final_test'])} after "
+                     f"{part['rival_wall_time']:.0f} s; amtc {reach}.")
+    median_ratio = ratio["median"]
+    lines += ["", f"Median ratio: {'not reached' if median_ratio is None else f'{median_ratio:.2f}'}."]
+    return lines
 
 
-def markdown(curves: dict[str, list[Point]], summary: dict, record: dict) -> str:
+def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: dict) -> str:
     lines = [
-        "# Learning speed: amtc against SB3's TD3 + HER",
-        "",
-        f"`{record['command']}`, started {record['started']} on {record['cores']} cores "
-        f"(load average {record['load_start']:.2f} at the start, {record['load_end']:.2f} at the end). "
-        f"Each learner: one process, one torch thread, {_seconds(record['budget_s'])} s on its own clock; "
-        f"both ran at once. {record['note']}".rstrip(),
-        "",
-        f"Held-out goals: `make_eval_sets` of the amtc config `{record['amtc_config']}` "
-        f"({record['held_out']}). amtc: `{record['amtc_command']}`. SB3 {record['sb3_version']}: "
-        "TD3 + HerReplayBuffer (future, 4 goals), batch 256, 1 gradient step per env step, the 7 car "
-        "values + achieved/desired goal, goals drawn like the held-out ones from other seeds.",
-        "",
-        "| learner | evaluations | final held-out success | best | final racetrack | at (s / env steps) "
-        "| 0.5 reached at (s / env steps) | 0.8 reached at (s / env steps) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for name in (AMTC, SB3):
-        part, student = summary[name], name == AMTC
-        final = part["final"]
-        lines.append(
-            f"| {LABELS[name]} | {part['evaluations']} | {_rate(final and final['success'])} "
-            f"| {_rate(part['best_success'])} | {_rate(final and final['racetrack'])} "
-            f"| {'-' if final is None else _reached(final, student)} "
-            f"| {_reached(part['reached']['0.5'], student)} | {_reached(part['reached']['0.8'], student)} |")
-    lines += ["", "amtc's env steps count the teachers' steps; the student's own are in brackets.", "",
-              ratio_line(summary["amtc_time_to_sb3_final"], record["budget_s"]), "",
-              f"![held-out success against env steps and wall time]({PREFIX}.png)", "",
+        "# Learning speed: amtc against the SB3 peers at their best", "",
+        f"`{record['command']}`, on {record['cores']} cores, {record['jobs']} learners at once, each one process "
+        f"with one torch thread and {record['budget_s']:.0f} s on its own clock. {record['note']}".rstrip(), "",
+        f"Goals: `make_eval_sets` of the amtc config `{record['amtc_config']}` ({record['sets']}). "
+        f"SB3 {record['sb3_version']}. Commands, one per learner and seed: "
+        + "; ".join(f"`{command}`" for command in record["commands"]) + ".", "",
+        "## Final figures (median over seeds; each seed in brackets)", "",
+        "| learner | seeds | test success | held-out success | test racetrack | env steps | wall time (s) |",
+        "|---|---|---|---|---|---|---|"]
+    for name, part in summary["learners"].items():
+        seeds = part["seeds"]
+        each = ", ".join(_rate(seed["final"]["test"]) for seed in seeds.values())
+        each_held = ", ".join(_rate(seed["final"]["held_out"]) for seed in seeds.values())
+        lines.append(f"| {display_name(name)} | {', '.join(map(str, seeds))} "
+                     f"| {_rate(part['median']['test'])} ({each}) "
+                     f"| {_rate(part['median']['held_out'])} ({each_held}) | {_rate(part['median']['test_racetrack'])} "
+                     f"| {part['median']['env_steps']:.0f} | {part['median']['wall_time']:.0f} |")
+    lines += ["", "## Time and env steps to 0.5 and 0.8 test success (median over seeds)", "",
+              "| learner | 0.5 reached at (s / env steps) | 0.8 reached at (s / env steps) |", "|---|---|---|"]
+    for name, part in summary["learners"].items():
+        cells = [_reached(part["median"]["reached"][key], len(part["seeds"]),
+                          [seed["reached"][key] for seed in part["seeds"].values()]) for key in map(str, THRESHOLDS)]
+        lines.append(f"| {display_name(name)} | {cells[0]} | {cells[1]} |")
+    lines += ["", "amtc's env steps count the teachers' steps.", "", *ratio_lines(summary), "",
+              f"![test success against env steps and wall time]({PREFIX}.png)", "",
               "## Every evaluation", "",
-              "| learner | wall time (s) | env steps | held-out success | racetrack success |",
-              "|---|---|---|---|---|"]
-    for name in (AMTC, SB3):
-        for point in curves[name]:
-            lines.append(f"| {LABELS[name]} | {_seconds(point.wall_time)} | {_steps(point, name == AMTC)} "
-                         f"| {_rate(point.success)} | {_rate(point.racetrack)} |")
+              "| learner | seed | wall time (s) | env steps | test success | held-out success | test racetrack |",
+              "|---|---|---|---|---|---|---|"]
+    for name, seeds in curves.items():
+        for seed, curve in seeds.items():
+            for point in curve:
+                lines.append(f"| {display_name(name)} | {seed} | {point.wall_time:.1f} | {_steps(point)} "
+                             f"| {_rate(point.test)} | {_rate(point.held_out)} | {_rate(point.test_racetrack)} |")
     return "\n".join(lines) + "\n"
 
 
-def plot(curves: dict[str, list[Point]], path: Path) -> None:
-    fig, (by_steps, by_time) = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
-    colours = {AMTC: "tab:blue", SB3: "tab:orange"}
-    for name, curve in curves.items():
-        if not curve:
-            continue
-        success = [point.success for point in curve]
-        by_steps.plot([point.env_steps for point in curve], success, "o-", color=colours[name], label=LABELS[name])
-        if name == AMTC and all(point.student_env_steps is not None for point in curve):
-            by_steps.plot([point.student_env_steps for point in curve], success, "o--", color=colours[name],
-                          alpha=0.5, label="amtc, student's steps only")
-        by_time.plot([point.wall_time / 60 for point in curve], success, "o-", color=colours[name],
-                     label=LABELS[name])
-    for axis, label in ((by_steps, "env steps"), (by_time, "wall time (min)")):
+def median_curve(curves: Sequence[list[Point]], axis: str, points: int = 80) -> tuple[np.ndarray, np.ndarray]:
+    """The median over seeds of the latest test success at each x, where every seed has started
+    and none has ended."""
+    starts = max(getattr(curve[0], axis) for curve in curves)
+    ends = min(getattr(curve[-1], axis) for curve in curves)
+    grid = np.linspace(starts, ends, points) if ends > starts else np.array([ends])
+    values = [[next(point.test for point in reversed(curve) if getattr(point, axis) <= x) for x in grid]
+              for curve in curves]
+    return grid, np.median(np.array(values), axis=0)
+
+
+def plot(curves: dict[str, dict[int, list[Point]]], path: Path) -> None:
+    fig, panels = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for colour, (name, seeds) in zip(colours, curves.items()):
+        for axis, panel, scale in (("env_steps", panels[0], 1.0), ("wall_time", panels[1], 1 / 60)):
+            for curve in seeds.values():
+                panel.plot([getattr(point, axis) * scale for point in curve], [point.test for point in curve],
+                           color=colour, linewidth=0.8, alpha=0.35)
+            grid, middle = median_curve(list(seeds.values()), axis)
+            panel.plot(grid * scale, middle, color=colour, linewidth=2.2, label=display_name(name))
+    for panel, label_text in zip(panels, ("env steps", "wall time (min)")):
         for threshold in THRESHOLDS:
-            axis.axhline(threshold, color="grey", linewidth=0.8, linestyle=":")
-        axis.set_xlabel(label)
-        axis.grid(alpha=0.3)
-    by_steps.set_ylabel("held-out success")
-    by_steps.set_ylim(-0.03, 1.03)
-    by_steps.set_title("against env steps")
-    by_time.set_title("against wall time")
-    by_steps.legend(loc="upper left")
+            panel.axhline(threshold, color="grey", linewidth=0.8, linestyle=":")
+        panel.set_xlabel(label_text)
+        panel.grid(alpha=0.3)
+    panels[0].set_ylabel("test success")
+    panels[0].set_ylim(-0.03, 1.03)
+    panels[0].set_title("against env steps")
+    panels[1].set_title("against wall time")
+    panels[0].legend(loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -236,64 +280,20 @@ def plot(curves: dict[str, list[Point]], path: Path) -> None:
 # Running ---------------------------------------------------------------------------------------
 
 
-def _log_tail(path: Path, lines: int = 20) -> str:
-    text = path.read_text(errors="replace").splitlines() if path.exists() else []
-    return "\n".join(text[-lines:])
-
-
-def _stop(process: subprocess.Popen) -> None:
-    if process.poll() is None:
-        process.kill()
-        process.wait()
-
-
-def run_learners(amtc_command: list[str], sb3_command: list[str], amtc_run: Path, logs: dict[str, Path],
-                 budget_s: float) -> None:
-    """Start both learners at once; stop amtc ``budget_s`` after its run folder appears; raise
-    :class:`BenchmarkError` with the log's tail if either fails."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    with contextlib.ExitStack() as files:
-        handles = {name: files.enter_context(open(path, "w")) for name, path in logs.items()}
-        processes = {}
-        try:
-            processes[AMTC] = subprocess.Popen(amtc_command, stdout=handles[AMTC], stderr=subprocess.STDOUT, env=env)
-            processes[SB3] = subprocess.Popen(sb3_command, stdout=handles[SB3], stderr=subprocess.STDOUT, env=env)
-            launched = time.monotonic()
-            amtc_started = stop_sent = None
-            while any(process.poll() is None for process in processes.values()):
-                now = time.monotonic()
-                if amtc_started is None and (amtc_run / "config.yaml").exists():
-                    amtc_started = now
-                if processes[AMTC].poll() is None:
-                    if stop_sent is None and amtc_started is not None and now >= amtc_started + budget_s:
-                        processes[AMTC].send_signal(signal.SIGINT)
-                        stop_sent = now
-                    if stop_sent is not None and now > stop_sent + STOP_GRACE_S:
-                        _stop(processes[AMTC])
-                if now > launched + budget_s + STARTUP_LIMIT_S + STOP_GRACE_S:
-                    raise BenchmarkError(f"the learners ran {STARTUP_LIMIT_S + STOP_GRACE_S:.0f} s past the budget")
-                if processes[SB3].poll() not in (None, 0):
-                    raise BenchmarkError(f"the SB3 run failed (exit {processes[SB3].returncode}):\n"
-                                         f"{_log_tail(logs[SB3])}")
-                amtc_code = processes[AMTC].poll()
-                stopped = stop_sent is not None and amtc_code in (130, -signal.SIGINT)
-                if amtc_code is not None and not (amtc_code == 0 or stopped):
-                    raise BenchmarkError(f"the amtc run failed (exit {amtc_code}):\n{_log_tail(logs[AMTC])}")
-                time.sleep(POLL_S)
-        finally:
-            for process in processes.values():
-                _stop(process)
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.learning.learning_speed", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, default=12.0, help="wall time each learner gets (default 12)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of both learners (default 0)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2],
+                        help="seeds of every learner (default 0 1 2)")
+    parser.add_argument("--peers", nargs="*", default=[BEST["td3"], BEST["sac"]],
+                        help=f"peer configurations (default {BEST['td3']} {BEST['sac']}; none: amtc alone)")
+    parser.add_argument("--jobs", type=int, default=2, help="learners at once, one core each (default 2)")
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
+    parser.add_argument("--work", default=DEFAULT_WORK, help=f"runs in progress and logs (default {DEFAULT_WORK})")
     parser.add_argument("--amtc-config", default="default", help="amtc preset or YAML file (default: default)")
     parser.add_argument("--sb3-eval-every-steps", type=int, default=5000,
-                        help="SB3 is evaluated every this many env steps ... (default 5000)")
+                        help="a peer is evaluated every this many env steps ... (default 5000)")
     parser.add_argument("--sb3-eval-every-seconds", type=float, default=60.0,
                         help="... or this many seconds, whichever comes first (default 60)")
     parser.add_argument("--note", default="", help="a sentence for the table's header, e.g. what else ran")
@@ -304,14 +304,22 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def _check_arguments(args: argparse.Namespace) -> None:
     if not args.minutes > 0:
         raise BenchmarkError(f"--minutes must be positive, got {args.minutes}")
-    if args.seed < 0:
-        raise BenchmarkError(f"--seed must be non-negative, got {args.seed}")
+    if any(seed < 0 for seed in args.seeds) or len(set(args.seeds)) != len(args.seeds):
+        raise BenchmarkError(f"--seeds must be distinct and non-negative, got {args.seeds}")
+    if args.jobs < 1:
+        raise BenchmarkError(f"--jobs must be at least 1, got {args.jobs}")
     if args.sb3_eval_every_steps < 1 or not args.sb3_eval_every_seconds > 0:
         raise BenchmarkError("--sb3-eval-every-steps and --sb3-eval-every-seconds must be positive")
     try:
-        import stable_baselines3  # noqa: F401
-    except ImportError as error:
-        raise BenchmarkError('stable-baselines3 is missing: pip install -e ".[bench]"') from error
+        for name in args.peers:
+            peer(name)
+    except ValueError as error:
+        raise BenchmarkError(str(error)) from error
+    if args.peers:
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError as error:
+            raise BenchmarkError('stable-baselines3 is missing: pip install -e ".[bench]"') from error
 
 
 def _output_folder(path: str) -> Path:
@@ -319,7 +327,7 @@ def _output_folder(path: str) -> Path:
     if out.exists() and not out.is_dir():
         raise BenchmarkError(f"--out {out} is a file; name a folder")
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        (out / "raw").mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise BenchmarkError(f"cannot make --out {out}: {error.strerror}") from error
     if not os.access(out, os.W_OK):
@@ -327,64 +335,99 @@ def _output_folder(path: str) -> Path:
     return out
 
 
+def _sb3_version() -> str | None:
+    try:
+        import stable_baselines3
+    except ImportError:
+        return None
+    return stable_baselines3.__version__
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
-    overrides = [f"seed={args.seed}", *args.overrides]
     try:
         _check_arguments(args)
-        config = load_config(args.amtc_config, overrides)
+        config = load_config(args.amtc_config, [f"seed={args.seeds[0]}", *args.overrides])
         out = _output_folder(args.out)
     except (BenchmarkError, ConfigError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    budget_s = args.minutes * 60
-    reach = "at least 2" if config.eval.max_goal_distance is None else f"2-{config.eval.max_goal_distance:g}"
-    held_out = (f"{config.eval.train_goals} goals in the {config.game.layout} layout, {reach} m from the start, "
-                f"{config.eval.max_steps} steps an attempt, seed {config.eval.seed}; "
-                f"{config.eval.racetrack_goals} racetrack goals")
-    with tempfile.TemporaryDirectory(prefix="learning_speed-") as work:
-        work = Path(work)
-        amtc_run, sb3_csv = work / "amtc-run", work / "sb3.csv"
-        logs = {AMTC: work / "amtc.log", SB3: work / "sb3.log"}
-        amtc_command = [sys.executable, "-m", "amtc.train", "--config", args.amtc_config, "--out", str(amtc_run),
-                        *overrides, "log.progress_bar=false"]
-        sb3_command = [sys.executable, "-m", "benchmarks.learning.sb3_her", "--minutes", str(args.minutes),
-                       "--seed", str(args.seed), "--csv", str(sb3_csv), "--amtc-config", args.amtc_config,
-                       "--eval-every-steps", str(args.sb3_eval_every_steps),
-                       "--eval-every-seconds", str(args.sb3_eval_every_seconds), *overrides]
-        record = {"command": shlex.join(["python", "-m", "benchmarks.learning.learning_speed", *argv]),
-                  "started": datetime.datetime.now().isoformat(timespec="seconds"), "cores": os.cpu_count(),
-                  "load_start": os.getloadavg()[0], "budget_s": budget_s, "seed": args.seed, "note": args.note,
-                  "amtc_config": args.amtc_config, "held_out": held_out,
-                  "amtc_command": shlex.join(["python", "-m", "amtc.train", "--config", args.amtc_config, *overrides])}
-        print(f"learning_speed: amtc and SB3 for {budget_s:.0f} s each, at once; logs in {work}", file=sys.stderr)
-        try:
-            run_learners(amtc_command, sb3_command, amtc_run, logs, budget_s)
-        except BenchmarkError as error:
-            print(f"error: {error}", file=sys.stderr)
-            return 1
-        except KeyboardInterrupt:
-            print("interrupted: both learners stopped, nothing written", file=sys.stderr)
-            return 130
-        import stable_baselines3
+    signal.signal(signal.SIGTERM, _interrupt)
+    budget_s, work, raw = args.minutes * 60, Path(args.work), out / "raw"
+    names = [AMTC, *args.peers]
 
-        record.update(load_end=os.getloadavg()[0], sb3_version=stable_baselines3.__version__)
-        metrics = amtc_run / "metrics.csv"
-        if not metrics.exists():
-            print(f"error: the amtc run wrote no metrics.csv:\n{_log_tail(logs[AMTC])}", file=sys.stderr)
-            return 1
-        curves = {AMTC: read_curve(metrics), SB3: read_curve(sb3_csv)}
-        summary = summarise(curves)
-        raw = {f"{PREFIX}_amtc.csv": metrics, f"{PREFIX}_amtc_config.yaml": amtc_run / "config.yaml",
-               f"{PREFIX}_sb3.csv": sb3_csv, f"{PREFIX}_amtc.log": logs[AMTC], f"{PREFIX}_sb3.log": logs[SB3]}
-        for name, source in raw.items():
-            shutil.copyfile(source, out / name)
-        plot(curves, out / f"{PREFIX}.png")
-        atomic_write_bytes(out / f"{PREFIX}.json",
-                           json.dumps({"record": record, "summary": summary}, indent=2).encode())
-        table = markdown(curves, summary, record)
-        atomic_write_bytes(out / f"{PREFIX}.md", table.encode())
+    def commands(name: str, seed: int) -> tuple[list[str], Path | None]:
+        if name == AMTC:
+            run = work / f"amtc_seed{seed}"
+            return ([sys.executable, "-m", "amtc.train", "--config", args.amtc_config, "--out", str(run),
+                     f"seed={seed}", "threads=1", *args.overrides, "log.progress_bar=false"], run / "config.yaml")
+        return ([sys.executable, "-m", "benchmarks.learning.sb3_her", "--minutes", str(args.minutes), "--seed",
+                 str(seed), "--csv", str(work / f"{name}_seed{seed}.csv"), "--peer", name, "--evaluate", "held-out",
+                 "--amtc-config", args.amtc_config, "--eval-every-steps", str(args.sb3_eval_every_steps),
+                 "--eval-every-seconds", str(args.sb3_eval_every_seconds), *args.overrides], None)
+
+    def shown(command: Sequence[str]) -> str:
+        return shlex.join(["python", *command[1:]])
+
+    learners = []
+    for seed in args.seeds:
+        for name in names:
+            if not (raw / f"{name}_seed{seed}.csv").exists():
+                command, clock = commands(name, seed)
+                if name == AMTC and (work / f"amtc_seed{seed}").exists():
+                    shutil.rmtree(work / f"amtc_seed{seed}")
+                learners.append(Learner(f"{name}_seed{seed}", tuple(command), work / f"{name}_seed{seed}.log",
+                                        budget_s, clock))
+
+    def finished(learner: Learner) -> None:
+        name, seed = learner.name.rsplit("_seed", 1)
+        source = work / (f"amtc_seed{seed}/metrics.csv" if name == AMTC else f"{learner.name}.csv")
+        if name == AMTC:
+            shutil.copyfile(work / f"amtc_seed{seed}" / "config.yaml", raw / f"{learner.name}_config.yaml")
+        atomic_write_bytes(raw / f"{learner.name}.json", json.dumps(
+            {"command": shown(learner.command), "budget_s": budget_s,
+             "finished": datetime.datetime.now().isoformat(timespec="seconds"),
+             "load_average": os.getloadavg()[0]}, indent=2).encode())
+        shutil.copyfile(source, raw / f"{learner.name}.csv.partial")
+        (raw / f"{learner.name}.csv.partial").replace(raw / f"{learner.name}.csv")
+        print(f"learning_speed: {learner.name} done", file=sys.stderr)
+
+    print(f"learning_speed: {len(learners)} of {len(names) * len(args.seeds)} learners to run, {args.jobs} at once, "
+          f"{budget_s:.0f} s each; logs in {work}", file=sys.stderr)
+    try:
+        run_learners(learners, args.jobs, finished)
+    except LearnerFailed as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted: the learners in progress stopped; run the same command again to go on", file=sys.stderr)
+        return 130
+    curves = {name: {seed: read_curve(raw / f"{name}_seed{seed}.csv") for seed in args.seeds} for name in names}
+    empty = [f"{name} seed {seed}" for name, seeds in curves.items() for seed, curve in seeds.items() if not curve]
+    if empty:
+        print(f"error: no evaluation from {', '.join(empty)}: see their logs in {work}", file=sys.stderr)
+        return 1
+    reach = "at least 2" if config.eval.max_goal_distance is None else f"2-{config.eval.max_goal_distance:g}"
+    record = {"command": shlex.join(["python", "-m", "benchmarks.learning.learning_speed", *argv]),
+              "written": datetime.datetime.now().isoformat(timespec="seconds"), "cores": os.cpu_count(),
+              "jobs": args.jobs, "budget_s": budget_s, "seeds": args.seeds, "peers": args.peers, "note": args.note,
+              "amtc_config": args.amtc_config, "sb3_version": _sb3_version(),
+              "sets": (f"test: {config.eval.test_goals} goals in the {config.game.layout} layout, {reach} m from the "
+                       f"start, seed {config.eval.test_seed}, {config.eval.test_racetrack_goals} racetrack goals; "
+                       f"held-out: {config.eval.train_goals} goals, seed {config.eval.seed}; "
+                       f"{config.eval.max_steps} steps an attempt"),
+              "commands": [json.loads((raw / f"{name}_seed{seed}.json").read_text())["command"]
+                           for seed in args.seeds for name in names]}
+    summary = summarise(curves)
+    plot(curves, out / f"{PREFIX}.png")
+    atomic_write_bytes(out / f"{PREFIX}.json", json.dumps({"record": record, "summary": summary}, indent=2).encode())
+    table = markdown(curves, summary, record)
+    atomic_write_bytes(out / f"{PREFIX}.md", table.encode())
     print(table)
     return 0
 
