@@ -21,6 +21,8 @@ eval:
   test_goals: 2
   test_racetrack_goals: 1
   max_steps: 30
+  hard_goals: 2
+  hard_max_steps: 40
 log:
   checkpoint_every_episodes: 1
   progress_bar: false

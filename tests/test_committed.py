@@ -29,6 +29,7 @@ class FinishingRunner:
         self.calls.append(job.condition)
         write_run_files(job.path, job.config(), 0.8, seed=job.seed)
         (job.path / "trials.csv").write_text("episode,teacher\n1,0\n")
+        (job.path / "final_attempts.csv").write_text("set,case\ntrain,0\n")
         (job.path / "checkpoints").mkdir(exist_ok=True)
         (job.path / "checkpoints" / "episode_00000720.pt").write_bytes(b"weights")
         return 0
@@ -43,8 +44,9 @@ def test_a_finished_run_is_committed_as_it_finishes_with_the_command_that_reprod
     job, = study_jobs(tmp_path, ["2x2"])
     _run_locally([job], 1, False, runner=FinishingRunner(), on_finished=committer(SOURCE))
     assert f"commit  2x2 seed 0 to {job.results}" in capsys.readouterr().out
-    assert sorted(p.name for p in job.results.iterdir()) == ["command.txt", "config.yaml", "metrics.csv", "trials.csv"]
-    for name in ("config.yaml", "metrics.csv", "trials.csv"):
+    assert sorted(p.name for p in job.results.iterdir()) == ["command.txt", "config.yaml", "final_attempts.csv",
+                                                             "metrics.csv", "trials.csv"]
+    for name in ("config.yaml", "metrics.csv", "trials.csv", "final_attempts.csv"):
         assert (job.results / name).read_bytes() == (job.path / name).read_bytes()
     assert read_source(job.results) == SOURCE
     command = shlex.split((job.results / COMMAND_FILE).read_text().splitlines()[-1])

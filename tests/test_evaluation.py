@@ -319,3 +319,27 @@ def test_cases_drawn_with_the_smallest_margin_can_start_close_to_a_wall():
     assert any(layouts.clearance(case.layout, *case.start[:2]) < 1.0 for case in cases)
     result = evaluate_student(idle, cases, max_steps=2)
     np.testing.assert_allclose(result.attempt_distance, [case.distance for case in cases], atol=1e-2)
+
+
+def test_noting_collisions_changes_no_result_and_flags_the_attempts_that_hit_a_box():
+    """Driving straight at a goal behind a box hits the box; a goal in the open does not."""
+    box = (Box(3.0, 0.0, 2.0, 2.0),)
+    cases = (EvalCase(box, (0.0, 0.0, 0.0), (6.0, 0.0)), EvalCase(box, (0.0, -6.0, 0.0), (4.0, -6.0)))
+    plain = evaluate_student(steer_to_goal, cases, max_steps=80, num_envs=2)
+    noted = evaluate_student(steer_to_goal, cases, max_steps=80, num_envs=2, contacts=True)
+    assert plain.attempt_collided is None
+    for field in ("attempt_success", "attempt_distance", "attempt_steps"):
+        assert np.array_equal(getattr(plain, field), getattr(noted, field))
+    assert noted.attempt_collided.tolist() == [True, False]
+    assert noted.attempt_success.tolist() == [False, True]
+
+
+def test_crosses_says_whether_the_straight_way_to_the_goal_passes_through_a_box():
+    box = (Box(3.0, 0.0, 2.0, 2.0),)
+    assert layouts.crosses(box, (0.0, 0.0, 1.0), (6.0, 0.0))
+    assert layouts.crosses(box, (0.0, 0.9), (6.0, 0.9))
+    assert layouts.crosses(box, (3.0, -5.0), (3.0, 5.0))  # a vertical segment
+    assert not layouts.crosses(box, (0.0, 2.5), (6.0, 2.5))
+    assert not layouts.crosses(box, (0.0, 0.0), (1.5, 0.0))  # stops short of the box
+    assert not layouts.crosses(box, (0.0, 3.0), (3.0, 6.0))
+    assert not layouts.crosses((), (0.0, 0.0), (6.0, 0.0))

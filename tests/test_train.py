@@ -9,7 +9,7 @@ import torch
 
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import TEST_COLUMNS, TIME_COLUMNS, metric_columns
+from amtc.experiment.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
@@ -199,7 +199,7 @@ def test_the_test_sets_change_no_training_number(smoke_run, tmp_path):
                    tmp_path / "no-test")
     without = read_rows(out)
     assert all(row[column] == "" for row in without for column in TEST_COLUMNS)
-    same = [c for c in DETERMINISTIC if c not in TEST_COLUMNS]
+    same = [c for c in DETERMINISTIC if c not in (*TEST_COLUMNS, *HARD_COLUMNS)]
     last = int(without[-1]["episode"])
     with_test = [row for row in read_rows(smoke_run) if int(row["episode"]) <= last]
     assert [{c: row[c] for c in same} for row in without] == [{c: row[c] for c in same} for row in with_test]
@@ -226,3 +226,27 @@ def test_trials_csv_has_every_trial_of_every_finished_episode(smoke_run):
         assert int(t["student_steps"]) == game.student_steps or success
         assert math.hypot(float(t["goal_x"]), float(t["goal_y"])) == pytest.approx(float(t["goal_distance"]), abs=1e-3)
     assert {t["success"] for t in trials} == {"0", "1"}, "the smoke run has hits and misses"
+
+
+def test_the_run_ends_with_the_harder_set_and_every_attempt_of_its_last_evaluation(smoke_run):
+    """The harder set is evaluated once, in the last row; ``final_attempts.csv`` holds every attempt
+    of that evaluation, and its rows give the row's success rates."""
+    config = load_config("smoke")
+    rows = read_rows(smoke_run)
+    assert all(row[column] == "" for row in rows[:-1] for column in HARD_COLUMNS)
+    assert all(rows[-1][column] != "" for column in HARD_COLUMNS)
+    with open(smoke_run / "final_attempts.csv", newline="") as file:
+        attempts = list(csv.DictReader(file))
+    sizes = {"train": config.eval.train_goals, "racetrack": config.eval.racetrack_goals,
+             "test": config.eval.test_goals, "test_racetrack": config.eval.test_racetrack_goals,
+             "hard": config.eval.hard_goals}
+    assert [row["set"] for row in attempts] == [name for name, n in sizes.items() for _ in range(n)]
+    for name in sizes:
+        mine = [row for row in attempts if row["set"] == name]
+        column = "success_rate" if name == "train" else f"{name}_success_rate"
+        assert float(rows[-1][column]) == pytest.approx(sum(int(row["success"]) for row in mine) / len(mine))
+        limit = config.eval.hard_max_steps if name == "hard" else config.eval.max_steps
+        assert all(1 <= int(row["steps"]) <= limit and row["collided"] in ("0", "1") for row in mine)
+    hard = [row for row in attempts if row["set"] == "hard"]
+    assert all(config.eval.hard_min_distance - 1e-3 <= float(row["goal_distance"]) <= config.eval.hard_max_distance
+               for row in hard)

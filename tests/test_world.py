@@ -302,3 +302,19 @@ def test_a_damaged_physics_state_is_refused_before_pybullet_reads_it(world):
 def test_a_bad_seed_is_a_clear_error(world, seed):
     with pytest.raises(ValueError, match="seed must be None or a non-negative integer"):
         world.reset(seed=seed)
+
+
+def test_touching_is_true_only_once_the_car_drives_into_a_box():
+    world = CarWorld(layout=[(3.0, 0.0, 2.0, 2.0)], seed=0)
+    world.reset(options={"pose": (0.0, 0.0, 0.0)})
+    touches = []
+    for _ in range(60):
+        world.step(np.array([1.0, 0.0], np.float32))
+        touches.append(world.touching())
+    first = touches.index(True)
+    assert first > 5 and not any(touches[:first])
+    world.reset(options={"pose": (0.0, -6.0, 0.0)})
+    for _ in range(30):
+        world.step(np.array([1.0, 0.0], np.float32))
+        assert not world.touching()
+    world.close()

@@ -139,6 +139,24 @@ def clearance(layout: Layout, x: float, y: float) -> float:
     return min([wall, *(box.distance(x, y) for box in layout)])
 
 
+def crosses(layout: Layout, start: Sequence[float], goal: Sequence[float]) -> bool:
+    """Whether the straight segment from ``start`` (x, y, ...) to ``goal`` (x, y) passes through a box
+    of ``layout``: the goal lies behind an obstacle, so driving straight at it fails."""
+    (x0, y0), (x1, y1) = (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
+    for box in layout:
+        low, high = 0.0, 1.0
+        for origin, delta, centre, half in ((x0, x1 - x0, box.x, box.size_x / 2), (y0, y1 - y0, box.y, box.size_y / 2)):
+            if delta == 0.0:
+                if abs(origin - centre) > half:
+                    low, high = 1.0, 0.0
+                continue
+            t0, t1 = sorted(((centre - half - origin) / delta, (centre + half - origin) / delta))
+            low, high = max(low, t0), min(high, t1)
+        if low <= high:
+            return True
+    return False
+
+
 def sample_free_point(
     layout: Layout,
     rng: np.random.Generator,

@@ -123,7 +123,7 @@ class CarWorld:
         p.setGravity(0, 0, GRAVITY, physicsClientId=self.client)
         p.setTimeStep(TIME_STEP, physicsClientId=self.client)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=self.client)
-        p.loadURDF("plane.urdf", physicsClientId=self.client)
+        self._plane = p.loadURDF("plane.urdf", physicsClientId=self.client)
         self._shapes: dict[tuple[float, float, float], tuple[int, int]] = {}
         self._build_walls()
         self._boxes: dict[tuple[float, float], list[int]] = {}
@@ -458,6 +458,12 @@ class CarWorld:
             raster.draw_disc(self._goal_channel, key[0], key[1], key[2])
             self._goal_key = key
         return self._goal_channel
+
+    def touching(self) -> bool:
+        """Whether the car touches a wall or a box after the last step (PyBullet's contact points of
+        that step): a collision, for evaluation's records; nothing in the game reads it."""
+        contacts = p.getContactPoints(bodyA=self.car.body, physicsClientId=self.client)
+        return any(contact[2] != self._plane for contact in contacts)
 
     def clearance(self, x: float, y: float) -> float:
         """Distance from a point to the nearest wall or box of the current layout."""

@@ -186,7 +186,7 @@ def make_n_step(config: Config) -> NStep | None:
 
 
 EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack", "test": "test",
-                   "test_racetrack": "test racetrack"}
+                   "test_racetrack": "test racetrack", "hard": "hard"}
 """What logs, tables and GIFs call each set of ``make_eval_sets`` (metrics columns keep the keys:
 ``success_rate`` for the held-out set, ``<set>_success_rate`` for the others)."""
 
@@ -208,14 +208,30 @@ def make_eval_sets(config: Config, test: bool = False) -> dict:
     return {name: make_eval_cases(layout, n, seed, **common) for name, layout, n, seed in drawn if n}
 
 
+def make_hard_set(config: Config) -> dict:
+    """The harder set a run is evaluated on once, when it ends (``eval.hard_goals``; none when 0):
+    drawn like the held-out goals of the training layout, from ``eval.hard_seed``, but
+    ``eval.hard_min_distance`` to ``eval.hard_max_distance`` from the start, so that a ceiling on
+    the held-out goals cannot hide a difference between runs."""
+    eval_config = config.eval
+    if not eval_config.hard_goals:
+        return {}
+    return {"hard": make_eval_cases(config.game.layout, eval_config.hard_goals, eval_config.hard_seed,
+                                    n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
+                                    success_radius=config.game.success_radius,
+                                    min_distance=eval_config.hard_min_distance,
+                                    max_distance=eval_config.hard_max_distance)}
+
+
 def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None,
-             pool: EvalEnvPool | None = None) -> dict[str, EvalResult]:
+             pool: EvalEnvPool | None = None, contacts: bool = False) -> dict[str, EvalResult]:
     """The student ``actor`` (no exploration noise) on each set, as the run configures;
-    ``max_steps`` replaces ``eval.max_steps``; ``pool`` (:func:`make_eval_pool`) lends the envs."""
+    ``max_steps`` replaces ``eval.max_steps``; ``pool`` (:func:`make_eval_pool`) lends the envs;
+    ``contacts`` notes each attempt's collisions too."""
     return {
         name: evaluate_student(actor, cases, max_steps=config.eval.max_steps if max_steps is None else max_steps,
                                success_radius=config.game.success_radius,
-                               num_envs=config.collector.num_envs, device=device, pool=pool)
+                               num_envs=config.collector.num_envs, device=device, pool=pool, contacts=contacts)
         for name, cases in eval_sets.items()
     }
 

@@ -454,13 +454,33 @@ class EvalConfig(_Section):
     """Test goals on the racetrack, drawn from test_seed + 1 (0: none)."""
     test_seed: int = 67890
     """Seed of the test goals (more than 1 away from seed, so no set repeats another's draws)."""
+    hard_goals: int = 0
+    """Goals of a harder set, evaluated once when the run ends (0: none): drawn like the held-out
+    ones from hard_seed, but hard_min_distance to hard_max_distance away, hard_max_steps steps each."""
+    hard_seed: int = 13579
+    """Seed of the harder set (other than seed, seed + 1, test_seed and test_seed + 1)."""
+    hard_min_distance: float = 5.0
+    """The nearest a goal of the harder set lies from its start (m)."""
+    hard_max_distance: float = 8.0
+    """The farthest a goal of the harder set lies from its start (m)."""
+    hard_max_steps: int = 150
+    """Steps the student gets per attempt of the harder set."""
 
     def _validate(self) -> None:
         self._positive("every_episodes", "max_steps")
         if self.max_goal_distance is not None:
             self._require("max_goal_distance", math.isfinite(self.max_goal_distance) and self.max_goal_distance > 2.0,
                           "null or a finite distance above 2.0 m (held-out goals are at least 2 m away)")
-        self._non_negative("train_goals", "racetrack_goals", "seed", "test_goals", "test_racetrack_goals", "test_seed")
+        self._non_negative("train_goals", "racetrack_goals", "seed", "test_goals", "test_racetrack_goals", "test_seed",
+                           "hard_goals", "hard_seed")
+        self._positive("hard_max_steps")
+        self._require("hard_min_distance", math.isfinite(self.hard_min_distance) and self.hard_min_distance >= 2.0,
+                      "a finite distance of at least 2.0 m")
+        self._require("hard_max_distance", math.isfinite(self.hard_max_distance)
+                      and self.hard_max_distance > self.hard_min_distance, "finite and above hard_min_distance")
+        if self.hard_goals and self.hard_seed in {self.seed, self.seed + 1, self.test_seed, self.test_seed + 1}:
+            raise ConfigError(f"eval.hard_seed ({self.hard_seed}) must differ from the seeds of the held-out and "
+                              f"test sets (eval.seed, eval.seed + 1, eval.test_seed, eval.test_seed + 1)")
         if (self.test_goals or self.test_racetrack_goals) and abs(self.test_seed - self.seed) <= 1:
             raise ConfigError(
                 f"eval.test_seed ({self.test_seed}) must differ from eval.seed ({self.seed}) by more than 1: "

@@ -100,6 +100,9 @@ class EvalResult:
     """float64 (n_attempts,): final distance to the goal (m)."""
     attempt_steps: np.ndarray
     """int64 (n_attempts,): steps taken (``max_steps`` for a failure)."""
+    attempt_collided: np.ndarray | None = None
+    """bool (n_attempts,): whether the car touched a wall or a box during the attempt; None unless
+    asked for (``contacts=True``)."""
 
     def as_dict(self) -> dict[str, Any]:
         """Plain Python values, for logs and JSON."""
@@ -111,6 +114,7 @@ class EvalResult:
             "attempt_success": self.attempt_success.tolist(),
             "attempt_distance": self.attempt_distance.tolist(),
             "attempt_steps": self.attempt_steps.tolist(),
+            "attempt_collided": None if self.attempt_collided is None else self.attempt_collided.tolist(),
         }
 
 
@@ -269,11 +273,14 @@ def _run(
     device: torch.device,
     observer: StepObserver | None = None,
     pool: EvalEnvPool | None = None,
+    contacts: bool = False,
 ) -> EvalResult:
     """Attempt every case once, ``num_envs`` envs in lock-step, one policy call a step (the envs
-    from ``pool`` when given, else built for this call)."""
+    from ``pool`` when given, else built for this call); with ``contacts``, note each attempt's
+    collisions too."""
     count = len(cases)
     success = np.zeros(count, dtype=bool)
+    collided = np.zeros(count, dtype=bool)
     distance = np.zeros(count, dtype=np.float64)
     steps = np.zeros(count, dtype=np.int64)
     envs: list[GoalReachingEnv] = []
@@ -308,6 +315,8 @@ def _run(
                 env, number = envs[slot], running[slot]
                 observations[slot], _, terminated, truncated, info = env.step(action)
                 ended = terminated or truncated
+                if contacts and env.world.touching():
+                    collided[number] = True
                 if observer is not None:
                     observer(env, number, info["success"] if ended else None)
                 if ended:
@@ -328,6 +337,7 @@ def _run(
         attempt_success=success,
         attempt_distance=distance,
         attempt_steps=steps,
+        attempt_collided=collided if contacts else None,
     )
 
 
@@ -340,6 +350,7 @@ def evaluate_student(
     num_envs: int = 8,
     device: str | torch.device = "cpu",
     pool: EvalEnvPool | None = None,
+    contacts: bool = False,
 ) -> EvalResult:
     """Attempt every case once with a deterministic ``policy`` and summarise per attempt.
 
@@ -347,10 +358,12 @@ def evaluate_student(
     uint8 (B, 3, 75, 75) on ``device`` and returns a TensorDict with ``action`` (B, 2)
     [throttle, steer]; it is called under ``torch.no_grad()``, once per lock-step of up to
     ``num_envs`` attempts. ``pool`` (:class:`EvalEnvPool`) lends the envs, for a caller that
-    evaluates again and again.
+    evaluates again and again. With ``contacts`` the result also says which attempts touched a wall
+    or a box (:meth:`amtc.envs.world.CarWorld.touching` after every step); nothing else changes.
     """
     _check_run_arguments(cases, max_steps, success_radius, num_envs)
-    result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device), pool=pool)
+    result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device), pool=pool,
+                  contacts=contacts)
     logger.debug(
         "evaluated %d attempts: success rate %.3f, final distance %.2f m, steps to goal %.1f",
         result.n_attempts, result.success_rate, result.final_distance, result.steps_to_goal,

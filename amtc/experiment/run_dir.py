@@ -37,6 +37,7 @@ logger = logging.getLogger(__name__)
 CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.csv"
 TRIALS_FILE = "trials.csv"
+FINAL_ATTEMPTS_FILE = "final_attempts.csv"
 CHECKPOINT_DIR = "checkpoints"
 TENSORBOARD_DIR = "tensorboard"
 LOCK_FILE = "run.lock"
@@ -57,6 +58,8 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "test_racetrack_success_rate",
     "test_final_distance",
     "test_racetrack_final_distance",
+    "hard_success_rate",
+    "hard_final_distance",
     "student_reward_last100",
     "teacher_reward_last100",
     "goal_distance",
@@ -74,9 +77,11 @@ METRIC_COLUMNS: tuple[str, ...] = (
 """Columns of every run's metrics table; ``metric_columns`` adds one per teacher.
 ``teacher_reward_last100`` is the mean over teachers; ``goal_distance`` the mean distance of the
 goals from the start. ``test_*`` are the test sets (``eval.test_goals``), which nothing is chosen
-by. ``collect_time``, ``store_time``, ``update_time``, ``eval_time`` and ``checkpoint_time`` are
-the run's seconds so far in each part of the loop (:data:`amtc.experiment.train_state.PHASES`);
-``wall_time`` is their sum and the rest (storing trials, logging)."""
+by. ``hard_*`` are the harder set (``eval.hard_goals``), filled in the row of the episode the run
+ended at and empty in the others. ``collect_time``, ``store_time``, ``update_time``, ``eval_time``
+and ``checkpoint_time`` are the run's seconds so far in each part of the loop
+(:data:`amtc.experiment.train_state.PHASES`); ``wall_time`` is their sum and the rest (storing
+trials, logging)."""
 
 TIME_COLUMNS = ("wall_time", "collect_time", "store_time", "update_time", "eval_time", "checkpoint_time")
 """The columns that measure time: the only ones two runs of one seed may differ in."""
@@ -85,7 +90,10 @@ TEST_COLUMNS = ("test_success_rate", "test_racetrack_success_rate", "test_final_
                 "test_racetrack_final_distance")
 """The test sets' columns."""
 
-LATER_COLUMNS = (*TIME_COLUMNS[1:], *TEST_COLUMNS)
+HARD_COLUMNS = ("hard_success_rate", "hard_final_distance")
+"""The harder set's columns."""
+
+LATER_COLUMNS = (*TIME_COLUMNS[1:], *TEST_COLUMNS, *HARD_COLUMNS)
 """Columns added after the first runs: a metrics table without some of them (a run started by an
 older amtc) is widened, its rows getting empty cells there, so the run can be resumed."""
 
@@ -385,7 +393,7 @@ class RunLock:
 
 
 def _is_run_file(name: str) -> bool:
-    return name in (CONFIG_FILE, METRICS_FILE, TRIALS_FILE) or bool(_CHECKPOINT_FILE.match(name))
+    return name in (CONFIG_FILE, METRICS_FILE, TRIALS_FILE, FINAL_ATTEMPTS_FILE) or bool(_CHECKPOINT_FILE.match(name))
 
 
 class RunDir:
@@ -422,6 +430,10 @@ class RunDir:
     @property
     def trials_path(self) -> Path:
         return self.path / TRIALS_FILE
+
+    @property
+    def final_attempts_path(self) -> Path:
+        return self.path / FINAL_ATTEMPTS_FILE
 
     @property
     def checkpoints(self) -> Path:
@@ -574,6 +586,7 @@ def _clear_attempt(path: Path) -> None:
     TensorBoard events."""
     (path / METRICS_FILE).unlink(missing_ok=True)
     (path / TRIALS_FILE).unlink(missing_ok=True)
+    (path / FINAL_ATTEMPTS_FILE).unlink(missing_ok=True)
     tensorboard = path / TENSORBOARD_DIR
     if tensorboard.is_dir():
         for events in tensorboard.rglob("events.out.tfevents.*"):

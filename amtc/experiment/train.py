@@ -42,6 +42,7 @@ from amtc.experiment.builders import (
     make_env,
     make_eval_pool,
     make_eval_sets,
+    make_hard_set,
     make_n_step,
     make_policies,
     make_relabeller,
@@ -56,6 +57,7 @@ from amtc.experiment.checkpoint import (
     set_aside,
 )
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
+from amtc.experiment.final_attempts import write_final_attempts
 from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.experiment.trial_log import TrialLog
@@ -172,7 +174,7 @@ class _StopRequest:
 
 
 def _build(config: Config, device, cleanup: contextlib.ExitStack):
-    """The env, agents, buffers and held-out and test goals of a run. A value the env or a network
+    """The env, agents, buffers and held-out, test and harder goals of a run. A value the env or a network
     rejects (a layout that cannot be drawn, a kernel that does not fit the map) is a
     ``ConfigError``: a new run meets it before its folder exists."""
     try:
@@ -182,13 +184,14 @@ def _build(config: Config, device, cleanup: contextlib.ExitStack):
         cleanup.callback(env.close)
         agents = make_agents(config, device)
         eval_sets = make_eval_sets(config, test=True)
+        hard_set = make_hard_set(config)
         eval_pool = make_eval_pool(config)
         cleanup.callback(eval_pool.close)
     except ValueError as error:
         if isinstance(error, ConfigError):
             raise
         raise ConfigError(f"the run cannot be built from this config: {error}") from error
-    return env, agents, buffers, eval_sets, eval_pool
+    return env, agents, buffers, eval_sets, hard_set, eval_pool
 
 
 def _end_reached(config: Config, episodes: int, env_steps: int) -> bool:
@@ -249,7 +252,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
         device = resolve_device(config)
         torch.set_num_threads(config.threads)
         torch.manual_seed(config.seed)
-        env, agents, buffers, eval_sets, eval_pool = _build(config, device, cleanup)
+        env, agents, buffers, eval_sets, hard_set, eval_pool = _build(config, device, cleanup)
         if not resume:
             run = RunDir.create(out, config)
             cleanup.callback(run.close)
@@ -330,7 +333,12 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
                 every = config.eval.every_episodes
                 state.next_eval = (state.episodes // every + 1) * every
                 with state.timing("eval"):
-                    results = evaluate(agents[STUDENT_GROUP].actor, eval_sets, config, device, pool=eval_pool)
+                    actor = agents[STUDENT_GROUP].actor
+                    results = evaluate(actor, eval_sets, config, device, pool=eval_pool, contacts=finished)
+                    if finished:
+                        results.update(evaluate(actor, hard_set, config, device, contacts=True,
+                                                max_steps=config.eval.hard_max_steps))
+                        write_final_attempts(run.final_attempts_path, {**eval_sets, **hard_set}, results)
                 state.wall_time = time.perf_counter() - started
                 state.last_success = results["train"].success_rate
                 logger.info("%s", evaluation_line(state.episodes, results))

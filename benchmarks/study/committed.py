@@ -1,8 +1,8 @@
 """A study's committed results: each finished run's small files, copied where git keeps them.
 
 Why: a study's runs take hours and its machine may not last; the run folders (checkpoints,
-buffers) stay out of git, but each finished run's ``metrics.csv``, ``config.yaml`` and
-``trials.csv`` are copied to ``RESULTS/CONDITION/seedK/`` as it finishes, with a ``command.txt``
+buffers) stay out of git, but each finished run's ``metrics.csv``, ``config.yaml``, ``trials.csv`` and
+``final_attempts.csv`` are copied to ``RESULTS/CONDITION/seedK/`` as it finishes, with a ``command.txt``
 that names the commit and the command that reproduces the run from scratch. The sweep treats a
 run whose committed copy is finished as done (``runs.job_state``), so on a fresh machine it runs
 only what is missing, and the summary reads nothing else.
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from amtc.experiment.files import atomic_write_bytes, write_error
-from amtc.experiment.run_dir import CONFIG_FILE, METRICS_FILE, TRIALS_FILE
+from amtc.experiment.run_dir import CONFIG_FILE, FINAL_ATTEMPTS_FILE, METRICS_FILE, TRIALS_FILE
 from benchmarks.study.runs import REPO, Job
 
 COMMAND_FILE = "command.txt"
@@ -103,7 +103,8 @@ def read_source(folder: str | Path) -> Source:
 def publish(job: Job, source: Source) -> list[Path]:
     """Copy a finished run's small files to ``job.results`` and write its ``command.txt``;
     returns the files written. ``metrics.csv`` goes last, so a copy cut short never looks
-    finished; a ``trials.csv`` left there by an earlier copy, when this run has none, is removed."""
+    finished; a ``trials.csv`` or ``final_attempts.csv`` left there by an earlier copy, when this run has
+    none, is removed."""
     if job.results is None:
         return []
     try:
@@ -111,10 +112,11 @@ def publish(job: Job, source: Source) -> list[Path]:
     except OSError as error:
         raise write_error(job.results, error) from error
     written = []
-    stale = job.results / TRIALS_FILE
-    if not (job.path / TRIALS_FILE).is_file() and stale.is_file():
-        stale.unlink()
-    for name in (CONFIG_FILE, TRIALS_FILE):
+    for name in (TRIALS_FILE, FINAL_ATTEMPTS_FILE):
+        stale = job.results / name
+        if not (job.path / name).is_file() and stale.is_file():
+            stale.unlink()
+    for name in (CONFIG_FILE, TRIALS_FILE, FINAL_ATTEMPTS_FILE):
         if (job.path / name).is_file():
             atomic_write_bytes(job.results / name, (job.path / name).read_bytes())
             written.append(job.results / name)
