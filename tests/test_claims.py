@@ -20,6 +20,7 @@ from benchmarks.study.claims import (
     SUPPORTED,
     UNDECIDABLE,
     Comparison,
+    claims_for,
     reward_pairs,
     success_pairs,
     verdict,
@@ -80,3 +81,15 @@ def test_comparisons_with_a_condition_without_teachers_are_made_at_equal_env_ste
     assert deciding_axis("4x1", "1x4", teachers) == EPISODES
     assert deciding_axis("1x4", "no-curriculum", teachers) == ENV_STEPS
     assert deciding_axis("no-curriculum", "1x4", teachers) == ENV_STEPS
+
+
+def test_a_study_of_fewer_conditions_answers_each_claim_on_the_comparisons_it_ran_and_says_so():
+    everything = [c.name for c in STUDY_CONDITIONS]
+    assert claims_for(everything) == list(CLAIMS)
+    part_b = claims_for(["1x4", "2x2", "4x1", "no-bc", "no-curriculum"])
+    assert [claim.key for claim in part_b] == ["C1", "C2", "C3", "C4", "Q2"]
+    c1 = part_b[0]
+    assert [(c.better, c.worse) for c in c1.comparisons] == [("1x4", "no-curriculum")]
+    assert c1.statement.endswith("Here without no-curriculum-near, no-curriculum-no-her, which this study did not "
+                                 "run: 1 of its 3 comparisons.")
+    assert part_b[1] is CLAIMS[1] and part_b[2] is CLAIMS[2]

@@ -4,7 +4,13 @@ its overrides say, the sweep lists them, and runs them (or whole presets) on the
 import pytest
 
 from amtc.experiment.config import ConfigError, config_to_dict, load_config
-from benchmarks.study.conditions import STUDY_CONDITIONS, preset_conditions, study_condition
+from benchmarks.study.conditions import (
+    STUDY_CONDITIONS,
+    base_conditions,
+    preset_conditions,
+    study_command,
+    study_condition,
+)
 from benchmarks.study.sweep import main, parse_args, plan, results_folder
 from benchmarks.study.sweep_errors import SweepError
 
@@ -97,7 +103,21 @@ def test_unknown_conditions_and_base_with_presets_are_refused(tmp_path, capsys):
 def test_the_study_commits_to_its_folder_unless_its_runs_are_changed():
     assert results_folder(parse_args(["--out", "x"])).parts[-3:] == ("results", "study", "arena")
     assert results_folder(parse_args(["--out", "x", "--conditions", "1x4", "--seeds", "7"])) is not None
+    assert results_folder(parse_args(["--out", "x", "--base", "cpu-random"])).parts[-3:] == ("results", "study",
+                                                                                            "random")
     for changed in (["--override", "td3.lr=0.01"], ["--env-steps", "100"], ["--presets", "1-teacher"],
-                    ["--results", "none"], ["--base", "cpu-random"]):
+                    ["--results", "none"], ["--base", "1-teacher"]):
         assert results_folder(parse_args(["--out", "x", *changed])) is None, changed
     assert str(results_folder(parse_args(["--out", "x", "--results", "somewhere"]))) == "somewhere"
+
+
+def test_part_b_runs_its_five_conditions_in_the_random_layout_and_says_how(tmp_path, capsys):
+    assert base_conditions("cpu-random") == ["1x4", "2x2", "4x1", "no-bc", "no-curriculum"]
+    assert base_conditions("default") == [c.name for c in STUDY_CONDITIONS]
+    assert study_command("cpu-random") == ("python -m benchmarks.study.sweep --base cpu-random --out runs/study/random "
+                                           "--jobs 2")
+    assert study_command() == "python -m benchmarks.study.sweep --out runs/study/arena --jobs 2"
+    assert main(["--out", str(tmp_path / "s"), "--base", "cpu-random", "--dry-run"]) == 0
+    listed = capsys.readouterr().out
+    assert all(f"{name} seed 4" in listed for name in base_conditions("cpu-random"))
+    assert "no-her" not in listed and "random-teacher" not in listed

@@ -1,8 +1,10 @@
 """trials.csv: each trial's goal in its start pose's frame, written when its episode ends, numbered
 as the run counts episodes, and continued exactly from a checkpoint's held rows."""
 
+import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from amtc.experiment.run_dir import TrialsWriter
@@ -52,3 +54,38 @@ def test_a_log_restored_from_its_state_writes_what_the_original_writes(tmp_path)
     assert restored.writer.rows() == original.writer.rows()
     with pytest.raises(ValueError, match="3 games"):
         restored.load_state_dict({"pending": [[], [], []]})
+
+
+def test_a_goal_behind_a_box_is_marked_blocked_on_the_trials_map_as_the_exact_geometry_says():
+    from amtc.envs import raster
+    from amtc.envs.layouts import Box, RandomLayout, crosses
+
+    rng = np.random.default_rng(5)
+    checked = agree = 0
+    for _ in range(40):
+        layout = RandomLayout().sample(rng)
+        grid = raster.obstacle_map(layout)
+        for _ in range(10):
+            start, goal = rng.uniform(-9, 9, 2), rng.uniform(-9, 9, 2)
+            if min(b.distance(*start) for b in layout) < 0.5 or min(b.distance(*goal) for b in layout) < 0.5:
+                continue
+            checked += 1
+            agree += raster.segment_crosses(grid, start, goal) == crosses(layout, start, goal)
+    assert checked > 200 and agree / checked > 0.97  # they differ only where a segment grazes a box's pixel
+    box = (Box(3.0, 0.0, 2.0, 2.0),)
+    assert raster.segment_crosses(raster.obstacle_map(box), (0.0, 0.0), (6.0, 0.0))
+    assert not raster.segment_crosses(raster.obstacle_map(box), (0.0, 3.0), (6.0, 3.0))
+
+
+@pytest.mark.parametrize("blocked, cell", [(None, ""), (True, 1), (False, 0)])
+def test_goal_blocked_is_written_as_1_0_or_empty_when_the_trial_kept_no_map(blocked, cell):
+    row = trial_row(dataclasses.replace(record(0, 0, False), goal_blocked=blocked))
+    assert row["goal_blocked"] == cell
+
+
+def test_pending_rows_saved_before_goal_blocked_existed_are_written_with_it_empty(tmp_path):
+    log = TrialLog(TrialsWriter(tmp_path / "trials.csv"), num_games=1)
+    old_row = {key: value for key, value in trial_row(record(0, 0, False)).items() if key != "goal_blocked"}
+    log.load_state_dict({"pending": [[old_row]]})
+    log.add(trials(record(0, 1, True)), episodes=0, env_steps=10)
+    assert [row["goal_blocked"] for row in log.writer.rows()] == [None, None]

@@ -34,6 +34,15 @@ def pixel_of(x: float, y: float) -> tuple[int, int]:
     return min(max(row, 0), MAP_PIXELS - 1), min(max(column, 0), MAP_PIXELS - 1)
 
 
+def segment_crosses(grid: np.ndarray, start, goal) -> bool:
+    """Whether the straight segment from ``start`` (x, y, ...) to ``goal`` (x, y) passes an occupied
+    pixel of ``grid`` (75, 75), sampled every quarter pixel: :func:`amtc.envs.layouts.crosses` on a
+    map, to the map's resolution."""
+    (x0, y0), (x1, y1) = (float(start[0]), float(start[1])), (float(goal[0]), float(goal[1]))
+    samples = max(2, math.ceil(4 * math.hypot(x1 - x0, y1 - y0) / PIXEL_SIZE) + 1)
+    return any(grid[pixel_of(x0 + t * (x1 - x0), y0 + t * (y1 - y0))] for t in np.linspace(0.0, 1.0, samples))
+
+
 def _cell_span(low: float, high: float) -> slice:
     """Columns whose cells overlap the open interval (low, high) along x."""
     first = math.floor((low + MAP_HALF) / PIXEL_SIZE + 1e-9)

@@ -186,7 +186,7 @@ def make_n_step(config: Config) -> NStep | None:
 
 
 EVAL_SET_TITLES = {"train": "held-out", "racetrack": "racetrack", "test": "test",
-                   "test_racetrack": "test racetrack", "hard": "hard"}
+                   "test_racetrack": "test racetrack", "hard": "harder"}
 """What logs, tables and GIFs call each set of ``make_eval_sets`` (metrics columns keep the keys:
 ``success_rate`` for the held-out set, ``<set>_success_rate`` for the others)."""
 

@@ -110,8 +110,12 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "student_steps",
     "student_reward",
     "teacher_reward",
+    "goal_blocked",
 )
 """Columns of ``trials.csv``, one row per trial (:mod:`amtc.experiment.trial_log` says what each holds)."""
+
+LATER_TRIAL_COLUMNS = ("goal_blocked",)
+"""Trial columns added after the first runs: an older ``trials.csv`` is widened, as the metrics are."""
 
 _CHECKPOINT_NAME = re.compile(r"^episode_(\d+)\.pt$")
 _CHECKPOINT_FILE = re.compile(r"^episode_\d+\.pt(\.sha256)?$")
@@ -327,7 +331,7 @@ class TrialsWriter(EpisodeTable):
     MOVE_AWAY = "move it away: a resumed run starts a new one"
 
     def __init__(self, path: str | Path):
-        super().__init__(path, TRIAL_COLUMNS)
+        super().__init__(path, TRIAL_COLUMNS, later=LATER_TRIAL_COLUMNS)
 
     def append(self, rows: Sequence[Mapping[str, Any]]) -> None:
         """Write whole rows (each exactly the columns as keys), in one fsync'd append."""

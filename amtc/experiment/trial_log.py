@@ -23,7 +23,10 @@ Columns (:data:`amtc.experiment.run_dir.TRIAL_COLUMNS`):
 - ``success``: 1 if the student reached the goal, else 0; ``final_distance``: the student's
   distance to the goal when its attempt ended (m); ``student_steps``: the steps it took;
 - ``student_reward``, ``teacher_reward``: the trial's sparse rewards (the teacher's is 0 in runs
-  without teachers).
+  without teachers);
+- ``goal_blocked``: 1 if a box stands on the straight way from the start to the goal, on the
+  trial's obstacle map (:func:`amtc.envs.raster.segment_crosses`), else 0; empty in runs whose
+  networks read no map (their trials keep none).
 
 Distances are rounded to 0.1 mm, which keeps the file small.
 """
@@ -33,7 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from amtc.experiment.run_dir import TrialsWriter
+from amtc.experiment.run_dir import LATER_TRIAL_COLUMNS, TrialsWriter
 from amtc.learning.trials import Trial, TrialRecord
 
 DECIMALS = 4
@@ -56,6 +59,7 @@ def trial_row(record: TrialRecord) -> dict:
         "student_steps": record.student_steps,
         "student_reward": record.student_reward,
         "teacher_reward": record.teacher_reward,
+        "goal_blocked": "" if record.goal_blocked is None else int(record.goal_blocked),
     }
 
 
@@ -87,10 +91,12 @@ class TrialLog:
 
     def load_state_dict(self, state: dict | None) -> None:
         """Restore :meth:`state_dict`; None (a checkpoint from before this log) holds nothing, so
-        the episodes then in progress are written without their earlier trials."""
+        the episodes then in progress are written without their earlier trials. Rows saved before a
+        later column existed get it empty."""
         if state is None:
             self._pending = [[] for _ in self._pending]
             return
         if len(state["pending"]) != len(self._pending):
             raise ValueError(f"saved trial log has {len(state['pending'])} games, this one {len(self._pending)}")
-        self._pending = [[dict(row) for row in rows] for rows in state["pending"]]
+        blank = {column: "" for column in LATER_TRIAL_COLUMNS}
+        self._pending = [[{**blank, **row} for row in rows] for rows in state["pending"]]

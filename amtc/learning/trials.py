@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDict
 
+from amtc.envs import raster
 from amtc.envs.rules import TEACHER_PHASE
 from amtc.learning.replay import without_maps
 
@@ -51,6 +52,9 @@ class TrialRecord:
     """The goal (x, y)."""
     final_distance: float = 0.0
     """The student's distance to the goal when its attempt ended (m)."""
+    goal_blocked: bool | None = None
+    """Whether a box stands on the straight way from the start to the goal, read off the trial's
+    obstacle map (:func:`amtc.envs.raster.segment_crosses`); None when the trial kept no maps."""
 
 
 @dataclass
@@ -135,8 +139,16 @@ def split_trial(rows: TensorDict, game: int = 0) -> Trial:
         start=(float(first[0]), float(first[1]), float(first[4]) * math.pi),
         goal=(float(goal[0]), float(goal[1])),
         final_distance=float(end["next", "final_distance"].item()),
+        goal_blocked=_goal_blocked(student_rows[0]["student", "occupancy"], start, goal),
     )
     return Trial(teacher, student, trace, record)
+
+
+def _goal_blocked(occupancy: torch.Tensor, start: torch.Tensor, goal: torch.Tensor) -> bool | None:
+    """From the student's first map [car, obstacles, goal]; None when the maps were dropped."""
+    if occupancy.shape[-1] != raster.MAP_PIXELS:
+        return None
+    return raster.segment_crosses(occupancy[1].cpu().numpy(), start.tolist(), goal.tolist())
 
 
 class TrialAssembler:

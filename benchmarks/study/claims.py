@@ -19,7 +19,7 @@ Success measures are decided on the fresh test set (``test``: goals drawn like t
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from benchmarks.study.intervals import Estimate
 
@@ -112,6 +112,23 @@ CLAIMS: tuple[Claim, ...] = (
           (Comparison("1x4", "no-her", "test"),)),
 )
 """The study's claims C1-C4 (the paper's) and its three questions beyond the paper."""
+
+
+def claims_for(conditions: Sequence[str]) -> list[Claim]:
+    """The claims a study of ``conditions`` answers, each on the comparisons whose two conditions it
+    ran (a claim with none left is dropped, one with some left says so in its statement). Part B, in
+    the random layout, runs five conditions: its C1 compares 1x4 with no-curriculum alone."""
+    ran, kept = set(conditions), []
+    for claim in CLAIMS:
+        comparisons = tuple(c for c in claim.comparisons if {c.better, c.worse} <= ran)
+        if comparisons == claim.comparisons:
+            kept.append(claim)
+        elif comparisons:
+            left_out = ", ".join(sorted({name for c in claim.comparisons for name in (c.better, c.worse)} - ran))
+            kept.append(replace(claim, comparisons=comparisons,
+                                statement=f"{claim.statement} Here without {left_out}, which this study did not run: "
+                                          f"{len(comparisons)} of its {len(claim.comparisons)} comparisons."))
+    return kept
 
 
 REQUIRED_PAIRS: tuple[tuple[str, str], ...] = (

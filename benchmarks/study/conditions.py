@@ -29,8 +29,15 @@ from amtc.experiment.config import Config, load_config
 DEFAULT_BASE = "default"
 """The base preset of the study: the default run, in the empty arena."""
 
-STUDY_RESULTS = {"default": "benchmarks/results/study/arena"}
+STUDY_RESULTS = {"default": "benchmarks/results/study/arena", "cpu-random": "benchmarks/results/study/random"}
 """Where each base's study commits its runs (relative to the repository root)."""
+
+STUDY_SWEEPS = {"default": "runs/study/arena", "cpu-random": "runs/study/random"}
+"""Each base's sweep folder in the commands the docs and summaries print."""
+
+BASE_CONDITIONS = {"cpu-random": ("1x4", "2x2", "4x1", "no-bc", "no-curriculum")}
+"""The conditions a base's study runs, where not all of them: part B (the random layout) runs five,
+its runs costing 3.5x as much."""
 
 PAPER_PRESETS = ("1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc", "random-teacher", "trace-bc")
 """The paper's presets (``configs/``), for ``--presets``: each run as it is, a condition of its own."""
@@ -96,3 +103,20 @@ def listing(conditions: Sequence[Condition] = STUDY_CONDITIONS, base: str | None
         lines.append(f"  {condition.name:<{width}}  {condition.about}")
         lines.append(f"  {'':<{width}}    {changes}")
     return "\n".join(lines)
+
+
+def base_conditions(base: str = DEFAULT_BASE) -> list[str]:
+    """The names of the conditions ``base``'s study runs, in the study's order."""
+    names = BASE_CONDITIONS.get(base)
+    return [c.name for c in STUDY_CONDITIONS if names is None or c.name in names]
+
+
+def study_command(base: str = DEFAULT_BASE) -> str:
+    """The command that runs ``base``'s whole study (it skips the committed runs)."""
+    option = "" if base == DEFAULT_BASE else f" --base {base}"
+    return f"python -m benchmarks.study.sweep{option} --out {STUDY_SWEEPS.get(base, f'runs/study/{base}')} --jobs 2"
+
+
+def study_results(base: str = DEFAULT_BASE) -> str:
+    """Where ``base``'s study commits its runs (relative to the repository root)."""
+    return STUDY_RESULTS.get(base, f"benchmarks/results/study/{base}")

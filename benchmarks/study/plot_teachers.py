@@ -12,7 +12,13 @@ Reads ``RUN_DIR/trials.csv`` (one row per trial, :mod:`amtc.experiment.trial_log
   cross where it missed, with the success radius drawn around the start.
 - ``FILE`` with ``_curves`` before its suffix: against episodes, in bins of ``--bin`` episodes
   (default: about 20 bins over the run), each teacher's mean goal distance and the student's
-  success rate on that teacher's goals (and both over all teachers, when there are several).
+  success rate on that teacher's goals (and both over all teachers, when there are several), and
+  the spread of its goals (:mod:`benchmarks.study.spread`: the entropy of their cells over its
+  last 100 goals).
+
+In a layout with boxes, a red ring marks each goal that had a box on the straight way from the
+start (``goal_blocked``): the layout changes every trial, so no one set of boxes can be drawn in
+the start's frame, but which goals lay behind one can.
 
 A run folder keeps its trials.csv, so any run can be drawn during or after training; the
 episodes of warm-up (``collector.warmup_episodes``) are played with random actions.
@@ -21,7 +27,6 @@ episodes of warm-up (``collector.warmup_episodes``) are played with random actio
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
 from dataclasses import dataclass
@@ -35,7 +40,9 @@ import numpy as np
 
 from amtc.envs.rules import NO_CURRICULUM, RANDOM_TEACHERS
 from amtc.experiment.config import Config, read_config
-from amtc.experiment.run_dir import CONFIG_FILE, TRIALS_FILE
+from amtc.experiment.run_dir import CONFIG_FILE
+from benchmarks.study.spread import WINDOW, window_curve
+from benchmarks.study.trials_file import read_trials
 
 DEFAULT_FILE = "teacher_goals.png"
 CURVES_SUFFIX = "_curves"
@@ -52,19 +59,6 @@ class Curve:
     goal_distance: np.ndarray
     success: np.ndarray
     trials: np.ndarray
-
-
-def read_trials(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """The columns of a run's trials.csv as arrays; ``FileNotFoundError`` (or ``ValueError`` for
-    a file without a finished episode) says what is missing."""
-    path = Path(run_dir) / TRIALS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: is {run_dir} a run folder of an amtc that writes it?")
-    with open(path, newline="", encoding="utf-8") as file:
-        rows = [row for row in csv.DictReader(file) if None not in row.values()]  # a torn last line
-    if not rows:
-        raise ValueError(f"{path} holds no trial yet: no episode has finished")
-    return {column: np.array([float(row[column]) for row in rows]) for column in rows[0]}
 
 
 def default_bin(trials: dict[str, np.ndarray]) -> int:
@@ -118,9 +112,14 @@ def draw_goals(trials: dict[str, np.ndarray], config: Config, path: Path) -> Pat
                              norm=norm, s=12, marker="o", linewidths=0)
         ax.scatter(trials["goal_x"][miss], trials["goal_y"][miss], c=trials["episode"][miss], cmap="viridis",
                    norm=norm, s=16, marker="x", linewidths=0.8)
+        blocked = mine & (trials.get("goal_blocked", np.zeros_like(trials["success"])) == 1)
+        if blocked.any():
+            ax.scatter(trials["goal_x"][blocked], trials["goal_y"][blocked], s=46, facecolors="none",
+                       edgecolors="tab:red", linewidths=0.6)
         ax.add_patch(plt.Circle((0, 0), config.game.success_radius, fill=False, color="grey", linestyle=":"))
         ax.plot([0], [0], marker=">", color="black", markersize=8)
-        ax.set_title(f"{names[k]}: {int(mine.sum())} goals, {trials['success'][mine].mean():.0%} reached"
+        behind = f", {blocked.sum() / mine.sum():.0%} behind a box" if blocked.any() else ""
+        ax.set_title(f"{names[k]}: {int(mine.sum())} goals, {trials['success'][mine].mean():.0%} reached{behind}"
                      if mine.any() else f"{names[k]}: no goals", fontsize=10)
         ax.set_aspect("equal")
         ax.set_xlim(-reach, reach)
@@ -130,7 +129,10 @@ def draw_goals(trials: dict[str, np.ndarray], config: Config, path: Path) -> Pat
         ax.set_xlabel("ahead of the car at the start (m)")
     for ax in axes[:, 0]:
         ax.set_ylabel("left of the car at the start (m)")
-    fig.suptitle("Goals relative to the start pose\n(dot: the student reached it, cross: missed)", fontsize=11)
+    ringed = "goal_blocked" in trials and bool(np.nansum(trials["goal_blocked"]))
+    legend = "dot: the student reached it, cross: missed" + ("; red ring: a box stood on the straight way to it"
+                                                             if ringed else "")
+    fig.suptitle(f"Goals relative to the start pose\n({legend})", fontsize=11)
     fig.colorbar(scatter, ax=axes, label="episode", shrink=0.8)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -143,16 +145,19 @@ def draw_curves(trials: dict[str, np.ndarray], config: Config, bin_episodes: int
     curves = [(name, binned(trials, bin_episodes, k), {}) for k, name in enumerate(names)]
     if len(names) > 1:
         curves.append(("all teachers", binned(trials, bin_episodes), {"color": "black", "linestyle": "--"}))
-    fig, (distance, success) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
-    for name, curve, style in curves:
+    fig, (distance, success, spread) = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    for k, (name, curve, style) in enumerate(curves):
         distance.plot(curve.episode, curve.goal_distance, marker=".", label=name, **style)
         success.plot(curve.episode, curve.success, marker=".", label=name, **style)
+        windows = window_curve(trials, k if k < len(names) else None, WINDOW, step=WINDOW // 4)
+        spread.plot(windows["episode"], windows["entropy"], marker=".", label=name, **style)
     distance.set_ylabel("mean goal distance (m)")
     success.set_ylabel("student's success on the goals")
     success.set_ylim(-0.02, 1.02)
-    success.set_xlabel(f"episode (bins of {bin_episodes})")
+    spread.set_ylabel(f"spread of the last {WINDOW} goals (bits)")
+    spread.set_xlabel(f"episode (bins of {bin_episodes}; spread: at each window's last goal)")
     distance.set_title("The teachers' goals over training", fontsize=11)
-    for ax in (distance, success):
+    for ax in (distance, success, spread):
         ax.grid(alpha=0.3)
     distance.legend(loc="best", fontsize=8)
     fig.tight_layout()

@@ -2,6 +2,7 @@
 from the committed runs alone, with its figures beside it.
 
     python -m benchmarks.study.summary                                  # benchmarks/results/study/arena
+    python -m benchmarks.study.summary --base cpu-random                # benchmarks/results/study/random
     python -m benchmarks.study.summary runs/study/arena --out /tmp/look  # a sweep folder, elsewhere
 
 Reads ``FOLDER/CONDITION/seedK/`` (``benchmarks.study.study_folder``), and writes
@@ -27,16 +28,23 @@ from amtc.envs.rules import has_teachers
 from amtc.experiment.files import UserError, atomic_write_bytes
 from benchmarks.study.claims import (
     BESIDE,
-    CLAIMS,
     REWARD,
     SUCCESS_MEASURES,
     Claim,
+    claims_for,
     reward_pairs,
     success_pairs,
     verdict,
 )
 from benchmarks.study.committed import same_trainer_code
-from benchmarks.study.conditions import DEFAULT_BASE, STUDY_CONDITIONS, STUDY_RESULTS, study_condition
+from benchmarks.study.conditions import (
+    DEFAULT_BASE,
+    STUDY_RESULTS,
+    base_conditions,
+    study_command,
+    study_condition,
+    study_results,
+)
 from benchmarks.study.evidence import ENV_STEPS, EPISODES, Evidence, compare, deciding_axis, scores
 from benchmarks.study.figures import (
     ALL_CONDITIONS_FILE,
@@ -58,7 +66,6 @@ LAST = 5
 """The evaluations of a run's end averaged for the steadier figure."""
 NAMES = {"test": "test", "test_racetrack": "test racetrack", "held_out": "held-out", "racetrack": "held-out racetrack",
          REWARD: "student reward"}
-STUDY_COMMAND = "python -m benchmarks.study.sweep --out runs/study/arena --jobs 2"
 
 
 class SummaryError(UserError):
@@ -213,11 +220,11 @@ def summary_markdown(study: Study, names: Sequence[str], teachers: dict[str, boo
     comparisons = Comparisons(study, teachers, options)
     expected = len(names) * len(options.seeds)
     found = sum(len(runs) for runs in study.runs.values())
-    where_run = " (the empty arena)" if options.base == DEFAULT_BASE else ""
+    where_run = {DEFAULT_BASE: " (the empty arena)", "cpu-random": " (the random layout)"}.get(options.base, "")
     lines = [f"# The teacher-count study: base preset `{options.base}`{where_run}", "",
              f"Made by `python -m benchmarks.study.summary {folder}` from the committed runs alone; regenerate it "
-             f"rather than edit it. The whole study: `{STUDY_COMMAND}` (it skips the committed runs), then the "
-             f"summary command.", "",
+             f"rather than edit it. The whole study: `{study_command(options.base)}` (it skips the committed "
+             "runs), then the summary command.", "",
              "## Runs and code", "",
              f"{found} finished runs of the {expected} planned ({len(names)} conditions x seeds "
              f"{','.join(map(str, options.seeds))}).", ""]
@@ -252,9 +259,8 @@ def summary_markdown(study: Study, names: Sequence[str], teachers: dict[str, boo
               "set, the held-out figures beside them.", "",
               "| claim | statement | answer | deciding comparisons (test set) | held-out beside | curves |",
               "|---|---|---|---|---|---|"]
-    for claim in CLAIMS:
-        if set(claim.conditions) <= set(names):
-            lines.append(claim_row(claim, comparisons)[0])
+    for claim in claims_for(names):
+        lines.append(claim_row(claim, comparisons)[0])
     lines += ["", "## Figures", "",
               f"- [`{ALL_CONDITIONS_FILE}`]({ALL_CONDITIONS_FILE}): every condition, test, test racetrack and "
               "held-out success against episodes and env steps.",
@@ -270,7 +276,7 @@ def make_summary(folder: str | Path, out: str | Path | None = None, names: Seque
     """Write ``summary.md`` and the figures; return their paths."""
     folder = Path(folder)
     out = folder if out is None else Path(out)
-    names = list(names or [c.name for c in STUDY_CONDITIONS])
+    names = list(names or base_conditions(options.base))
     try:
         teachers = {name: has_teachers(study_condition(name).config(options.base).game.curriculum) for name in names}
     except KeyError as error:
@@ -281,7 +287,7 @@ def make_summary(folder: str | Path, out: str | Path | None = None, names: Seque
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise SummaryError(f"cannot write {out}: {error.strerror or error}") from None
-    claims = [claim for claim in CLAIMS if set(claim.conditions) <= set(names)]
+    claims = claims_for(names)
     curves = Curves(study, options.columns, resamples=options.curve_resamples)
     written = draw_all(out, curves, names, claims) if options.figures else []
     shown = folder.resolve().relative_to(REPO) if folder.resolve().is_relative_to(REPO) else folder
@@ -305,12 +311,14 @@ def parse_columns(pairs: Sequence[str]) -> Columns:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.study.summary", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folder", nargs="?", default=str(REPO / STUDY_RESULTS[DEFAULT_BASE]),
-                        help=f"the study's runs, FOLDER/CONDITION/seedK (default: {STUDY_RESULTS[DEFAULT_BASE]})")
+    parser.add_argument("folder", nargs="?", default=None,
+                        help="the study's runs, FOLDER/CONDITION/seedK (default: the base's, "
+                             f"{', '.join(f'{base}: {folder}' for base, folder in STUDY_RESULTS.items())})")
     parser.add_argument("--out", default=None, help="where summary.md and the figures go (default: FOLDER)")
     parser.add_argument("--base", default=DEFAULT_BASE,
                         help=f"the base preset of the conditions (default: {DEFAULT_BASE})")
-    parser.add_argument("--conditions", nargs="+", default=None, metavar="NAME", help="conditions (default: all nine)")
+    parser.add_argument("--conditions", nargs="+", default=None, metavar="NAME",
+                        help="conditions (default: the base's study's)")
     parser.add_argument("--seeds", default=DEFAULT_SEEDS, help=f"the planned seeds (default: {DEFAULT_SEEDS})")
     parser.add_argument("--min-seeds", type=int, default=None,
                         help="finished seeds a compared condition needs to decide a claim (default: all planned)")
@@ -329,7 +337,8 @@ def main(argv: list[str] | None = None) -> int:
                           columns=parse_columns(args.column), resamples=args.resamples,
                           curve_resamples=args.curve_resamples, allow_mixed_code=args.allow_mixed_code,
                           figures=not args.no_figures)
-        return make_summary(args.folder, args.out, args.conditions, options)
+        folder = args.folder or REPO / study_results(args.base)
+        return make_summary(folder, args.out, args.conditions, options)
 
     return print_written(write, (SummaryError, SweepError, UserError, ValueError, FileNotFoundError))
 

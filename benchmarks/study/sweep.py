@@ -74,6 +74,7 @@ from benchmarks.study.conditions import (
     STUDY_CONDITIONS,
     STUDY_RESULTS,
     Condition,
+    base_conditions,
     listing,
     preset_conditions,
     study_condition,
@@ -398,8 +399,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help=f"the preset the conditions change (default: {DEFAULT_BASE})")
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--conditions", nargs="+", default=None, metavar="NAME",
-                       help="conditions of the study to run (default: all, "
-                            f"{' '.join(c.name for c in STUDY_CONDITIONS)})")
+                       help="conditions of the study to run (default: the base's; all for default, "
+                            f"{' '.join(c.name for c in STUDY_CONDITIONS)}; for cpu-random "
+                            f"{' '.join(base_conditions('cpu-random'))})")
     which.add_argument("--presets", nargs="+", default=None, metavar="PRESET",
                        help="run these presets as they are instead, each a condition of its own (e.g. the "
                             "paper's: 1-teacher 2-teacher 4-teacher no-curriculum no-bc random-teacher trace-bc)")
@@ -444,7 +446,7 @@ def chosen_conditions(args: argparse.Namespace) -> list[Condition]:
             raise SweepError("--base is for --conditions; --presets runs each preset as it is")
         return preset_conditions(args.presets)
     try:
-        return [study_condition(name) for name in args.conditions or [c.name for c in STUDY_CONDITIONS]]
+        return [study_condition(name) for name in args.conditions or base_conditions(args.base or DEFAULT_BASE)]
     except KeyError as error:
         raise SweepError(error.args[0]) from None
 
