@@ -1,8 +1,10 @@
 """GoalReaching-v0: the student alone, driving to a goal sampled in free space.
 
-This is the no-curriculum baseline's env and the evaluation env: the same car, arena and
-observations as the student of :mod:`amtc.envs.teacher_student_v0`, with goals drawn uniformly from
-the free space instead of set by a teacher.
+This is the no-curriculum baseline's env and the evaluation env: the same world and observations
+as the student of :mod:`amtc.envs.teacher_student_v0`, with goals drawn uniformly from the free
+space instead of set by a teacher. The car's env is described below; ``world="point_maze"`` puts
+Gymnasium-Robotics' PointMaze ball in its place (its spaces from
+:func:`amtc.envs.point_maze.point_maze_spec`).
 
 ## Action Space
 ``Box([0, -0.6], [1, 0.6], float32)``: [throttle, steer (rad)]. Finite values outside the box are
@@ -56,9 +58,11 @@ episode raises ``RuntimeError``: call ``reset()`` first.
 ``distance`` (to the goal, m), ``success`` (bool), ``goal`` (x, y).
 
 ## Arguments
-``layout`` ("random"), ``max_steps`` (375), ``success_radius`` (1.0), ``success_reward`` (5.0),
-``failure_reward`` (0.0), ``goal_margin`` (1.0), ``spawn_margin`` (1.0: the clearance a start,
-drawn or given as ``pose``, keeps from walls and boxes; at least 0.5), ``render_mode`` (None or
+``layout`` (None: "random"; the car's only), ``max_steps`` (375), ``success_radius`` (1.0),
+``success_reward`` (5.0), ``failure_reward`` (0.0), ``goal_margin`` (None: 1.0 for the car, 0.25 m
+for the maze), ``spawn_margin`` (None: 1.0 for the car, the clearance a start, drawn or given as
+``pose``, keeps from walls and boxes, at least 0.5; 0.25 m inside its cell for the maze),
+``world`` ("car" or "point_maze"), ``maze`` ("UMaze", "Open", "Medium" or "Large"), ``render_mode`` (None or
 "rgb_array"), ``observation_format`` ("student" or "goal_dict"), ``maps`` (True; False leaves
 ``occupancy`` all zeros, for learners that read the state alone), ``goal_distance`` (None: goals
 anywhere in the free space; or ``(low, high)`` m with ``success_radius < low < high``: goals that
@@ -71,6 +75,7 @@ within reach; in the empty arena a free-space goal lies about 10 m away on avera
   ``compute_terminated``; the default form is unchanged.
 - v0, ``maps`` argument (``False``: no maps drawn); the default is unchanged.
 - v0, ``goal_distance`` argument; the default is unchanged.
+- v0, ``world`` and ``maze`` arguments (PointMaze); the car's env is unchanged.
 """
 
 from __future__ import annotations
@@ -82,27 +87,22 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from amtc.envs.layouts import ARENA_HALF
-from amtc.envs.observations import action_space, student_observation, student_space
-from amtc.envs.reachability import draw_reachable_goal
+from amtc.envs.observations import CAR_SPEC
 from amtc.envs.rules import distance_to_goal, reached
-from amtc.envs.world import CarWorld, check_seed
+from amtc.envs.world import check_seed
+from amtc.envs.worlds import WORLDS, WorldSpec, make_world
 
 STUDENT = "student"
 GOAL_DICT = "goal_dict"
 OBSERVATION_FORMATS = (STUDENT, GOAL_DICT)
 
-_CAR_VALUES = 7
-"""The car's part of the student's state: [x, y, roll/pi, pitch/pi, yaw/pi, vx, vy]."""
-
-
-def goal_dict_space() -> spaces.Dict:
+def goal_dict_space(spec: WorldSpec = CAR_SPEC) -> spaces.Dict:
     """The ``"goal_dict"`` form's space (see the module docstring)."""
-    car = student_space()["state"]
+    body = spec.teacher_space()["state"]
     unbounded = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float64)
     return spaces.Dict(
         {
-            "observation": spaces.Box(car.low[:_CAR_VALUES], car.high[:_CAR_VALUES], dtype=np.float32),
+            "observation": spaces.Box(body.low, body.high, dtype=np.float32),
             "achieved_goal": unbounded,
             "desired_goal": unbounded,
         }
@@ -114,17 +114,19 @@ class GoalReachingEnv(gym.Env):
 
     def __init__(
         self,
-        layout: Any = "random",
+        layout: Any = None,
         max_steps: int = 375,
         success_radius: float = 1.0,
         success_reward: float = 5.0,
         failure_reward: float = 0.0,
-        goal_margin: float = 1.0,
-        spawn_margin: float = 1.0,
+        goal_margin: float | None = None,
+        spawn_margin: float | None = None,
         render_mode: str | None = None,
         observation_format: str = STUDENT,
         maps: bool = True,
         goal_distance: tuple[float, float] | None = None,
+        world: str = "car",
+        maze: str = "UMaze",
     ):
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
@@ -136,14 +138,21 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"success_radius must be positive, got {success_radius!r}")
         if not all(math.isfinite(v) for v in (success_reward, failure_reward)):
             raise ValueError("success_reward and failure_reward must be finite")
-        if not 0 < goal_margin < ARENA_HALF:
-            raise ValueError(f"goal_margin must be in (0, {ARENA_HALF}), got {goal_margin!r}")
+        if world not in WORLDS:
+            raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        if world != "car" and layout is not None:
+            raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
+        goal_margin = (1.0 if world == "car" else 0.25) if goal_margin is None else goal_margin
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
         self.goal_distance = _goal_distance(goal_distance, float(success_radius))
-        self.world = CarWorld(layout=layout, spawn_margin=spawn_margin, maps=maps)
+        self.world, self.world_spec = make_world(world, layout="random" if layout is None else layout, maze=maze,
+                                           spawn_margin=spawn_margin, maps=maps)
+        if not 0 < goal_margin < min(self.world_spec.half_extent):
+            self.world.close()
+            raise ValueError(f"goal_margin must be in (0, {min(self.world_spec.half_extent)}), got {goal_margin!r}")
         self.max_steps = max_steps
         self.success_radius = float(success_radius)
         self.success_reward = float(success_reward)
@@ -151,8 +160,9 @@ class GoalReachingEnv(gym.Env):
         self.goal_margin = float(goal_margin)
         self.render_mode = render_mode
         self.observation_format = observation_format
-        self.observation_space = goal_dict_space() if observation_format == GOAL_DICT else student_space()
-        self.action_space = action_space()
+        self.observation_space = (goal_dict_space(self.world_spec) if observation_format == GOAL_DICT
+                                  else self.world_spec.student_space())
+        self.action_space = self.world_spec.action_space()
         self.goal: tuple[float, float] = (0.0, 0.0)
         self._ended = False
 
@@ -179,8 +189,7 @@ class GoalReachingEnv(gym.Env):
         start = self.world.position
         if self.goal_distance is not None:
             for _ in range(1000):
-                drawn = draw_reachable_goal(self.world.layout, self.world.rng, start, self.goal_margin,
-                                            *self.goal_distance)
+                drawn = self.world.draw_goal(self.world.rng, start, self.goal_margin, *self.goal_distance)
                 if drawn is not None:
                     return drawn
             raise ValueError(f"no reachable free goal {self.goal_distance} m from the start was found")
@@ -205,13 +214,13 @@ class GoalReachingEnv(gym.Env):
 
     def _observation(self) -> dict[str, np.ndarray]:
         if self.observation_format == GOAL_DICT:
-            car = self.observation_space["observation"]
+            body = self.observation_space["observation"]
             return {
-                "observation": np.clip(self.world.state(), car.low, car.high),
+                "observation": np.clip(self.world.state(), body.low, body.high),
                 "achieved_goal": np.asarray(self.world.position, dtype=np.float64),
                 "desired_goal": np.asarray(self.goal, dtype=np.float64),
             }
-        return student_observation(self.world, self.goal, self.success_radius)
+        return self.world_spec.student_observation(self.world, self.goal, self.success_radius)
 
     def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
         """The step reward for each (achieved, desired) pair, vectorised over leading dimensions."""

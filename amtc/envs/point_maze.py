@@ -33,7 +33,9 @@ from gymnasium import spaces
 
 from amtc.envs import raster
 from amtc.envs.layouts import Box, Layout
+from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 from amtc.envs.world import check_seed
+from amtc.envs.worlds import WorldSpec
 
 MAZES = {
     "UMaze": [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 0, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]],
@@ -55,6 +57,29 @@ MAX_SPEED = 5.0
 """PointEnv clips each velocity component to this (m/s)."""
 BALL_RADIUS = 0.1
 """The ball's radius in Gymnasium-Robotics' point.xml (m)."""
+
+
+TIME_STEP = 0.01
+"""Seconds of one step: one MuJoCo step of Gymnasium-Robotics' point.xml."""
+SCALING = 1.0
+"""Side of a maze cell (m): Gymnasium-Robotics' default ``maze_size_scaling``."""
+
+
+def maze_half_extent(maze: str) -> tuple[float, float]:
+    """Half the maze's size along x (its columns) and y (its rows), outer walls included (m)."""
+    rows, columns = len(MAZES[maze]), len(MAZES[maze][0])
+    return columns * SCALING / 2, rows * SCALING / 2
+
+
+def point_maze_spec(maze: str = "UMaze") -> WorldSpec:
+    """The world's numbers for ``maze``: state [x, y, vx, vy] within the maze and 5 m/s."""
+    if maze not in MAZES:
+        raise ValueError(f"maze must be one of {', '.join(MAZES)}, got {maze!r}")
+    x, y = maze_half_extent(maze)
+    high = np.array([x, y, MAX_SPEED, MAX_SPEED], np.float32)
+    return WorldSpec(name="point_maze", state_low=-high, state_high=high, action_low=ACTION_LOW,
+                     action_high=ACTION_HIGH, half_extent=(x, y), observation_bound=(x, y), heading=None,
+                     velocity=(2, 3), pose_free=(), time_step=TIME_STEP)
 
 
 def _load_point_maze(maze_map: list[list[int]]):
@@ -111,7 +136,7 @@ class PointMazeWorld:
         self.layout: Layout = tuple(Box(*self.cell_centre((r, c)), self.scaling, self.scaling)
                                     for r, c in zip(*np.nonzero(self.maze_map == 1)))
         self._obstacles = raster.obstacle_map(self.layout)
-        self.half_extent = (self.maze.map_width * self.scaling / 2, self.maze.map_length * self.scaling / 2)
+        self.half_extent = maze_half_extent(maze)
         """Half the maze's width along x and y (m), outer walls included."""
         self.path: list[tuple[float, float]] = []
         self.steps = 0
@@ -169,6 +194,16 @@ class PointMazeWorld:
                     seen.add(cell)
                     queue.append(cell)
         return False
+
+    def draw_goal(self, rng: np.random.Generator, start: Sequence[float], margin: float, low: float,
+                  high: float | None) -> tuple[float, float] | None:
+        """One try at a goal ``low`` to ``high`` m (straight line) from ``start``, in a free cell
+        reachable from the start's: a free point from ``rng`` (``margin`` inside its cell), or None."""
+        x, y = self.sample_free_point(min(margin, self.scaling / 2 - 1e-6), rng)
+        distance = float(np.hypot(x - start[0], y - start[1]))
+        if distance < low or (high is not None and distance > high) or not self.reachable(start, (x, y)):
+            return None
+        return x, y
 
     # Episode ---------------------------------------------------------------------------------
 
@@ -272,6 +307,15 @@ class PointMazeWorld:
         inside = min(box.distance(x, y) for box in self.layout)
         return inside if self.cell_of(x, y) is not None else -1.0
 
+    def render(self, goal=None, paths=None, goal_radius: float = 0.45, start=None) -> np.ndarray:
+        """An RGB top-down picture (480, 480, 3) of the maze: walls, the paths, the goal and the ball."""
+        x, y = self.position
+        extent = max(self.half_extent)
+        return draw_top_down(self.layout, goal=goal, goal_radius=goal_radius,
+                             start=self.path[0] if start is None else start,
+                             paths=[(self.path, STUDENT_PATH)] if paths is None else paths,
+                             extent=extent, floor=extent, ball=(x, y, BALL_RADIUS))
+
     # Lifetime --------------------------------------------------------------------------------
 
     def _check_alive(self) -> None:
@@ -285,4 +329,4 @@ class PointMazeWorld:
             self._closed = True
 
 
-__all__ = ["MAZES", "PointMazeWorld", "MazeSnapshot", "check_action"]
+__all__ = ["MAZES", "PointMazeWorld", "MazeSnapshot", "check_action", "point_maze_spec"]

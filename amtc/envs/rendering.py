@@ -35,9 +35,10 @@ CAR_DRAWN_SCALE = 2.5
 CAPTION_FONT_SIZE = 14
 
 
-def to_pixels(x: float, y: float) -> tuple[float, float]:
-    """Image coordinates of a world point (north up)."""
-    return (x + MAP_HALF) * _SCALE, (MAP_HALF - y) * _SCALE
+def to_pixels(x: float, y: float, extent: float = MAP_HALF) -> tuple[float, float]:
+    """Image coordinates of a world point (north up) in a picture of ``|x|, |y| <= extent``."""
+    scale = _SCALE if extent == MAP_HALF else IMAGE_PIXELS / (2 * extent)
+    return (x + extent) * scale, (extent - y) * scale
 
 
 def draw_top_down(
@@ -47,40 +48,52 @@ def draw_top_down(
     goal_radius: float = 1.0,
     start: tuple[float, float] | None = None,
     paths: Sequence[tuple[Sequence[tuple[float, float]], tuple[int, int, int]]] = (),
+    *,
+    extent: float = MAP_HALF,
+    floor: float = ARENA_HALF,
+    ball: tuple[float, float, float] | None = None,
 ) -> np.ndarray:
-    """An RGB picture (480, 480, 3) uint8 of the arena.
+    """An RGB picture (480, 480, 3) uint8 of the arena (or of another world: ``|x|, |y| <= extent``
+    drawn, its floor ``|x|, |y| <= floor``).
 
-    ``paths`` is a sequence of (points, colour); ``car_pose`` is (x, y, yaw).
+    ``paths`` is a sequence of (points, colour); ``car_pose`` is (x, y, yaw); ``ball`` (x, y,
+    radius) draws a round body instead, as large as the car is drawn.
     """
+    scale = IMAGE_PIXELS / (2 * extent)
+
+    def at(x: float, y: float) -> tuple[float, float]:
+        return to_pixels(x, y, extent)
+
     image = Image.new("RGB", (IMAGE_PIXELS, IMAGE_PIXELS), WALL)
     draw = ImageDraw.Draw(image)
-    draw.rectangle([to_pixels(-ARENA_HALF, ARENA_HALF), to_pixels(ARENA_HALF, -ARENA_HALF)], FLOOR)
+    draw.rectangle([at(-floor, floor), at(floor, -floor)], FLOOR)
     for box in layout:
         half_x, half_y = box.half
-        draw.rectangle(
-            [to_pixels(box.x - half_x, box.y + half_y), to_pixels(box.x + half_x, box.y - half_y)],
-            OBSTACLE,
-        )
+        draw.rectangle([at(box.x - half_x, box.y + half_y), at(box.x + half_x, box.y - half_y)], OBSTACLE)
     if goal is not None:
-        gx, gy = to_pixels(*goal)
-        radius = goal_radius * _SCALE
+        gx, gy = at(*goal)
+        radius = goal_radius * scale
         draw.ellipse([gx - radius, gy - radius, gx + radius, gy + radius], fill=GOAL_FILL,
                      outline=GOAL, width=3)
         draw.line([gx - 5, gy, gx + 5, gy], fill=GOAL, width=2)
         draw.line([gx, gy - 5, gx, gy + 5], fill=GOAL, width=2)
     for points, colour in paths:
         if len(points) >= 2:
-            draw.line([to_pixels(x, y) for x, y in points], fill=colour, width=2)
+            draw.line([at(x, y) for x, y in points], fill=colour, width=2)
     if start is not None:
-        sx, sy = to_pixels(*start)
+        sx, sy = at(*start)
         draw.rectangle([sx - 4, sy - 4, sx + 4, sy + 4], outline=START, width=2)
     if car_pose is not None:
         corners = Car.footprint(*car_pose)
         centre = corners.mean(axis=0)
         drawn = centre + CAR_DRAWN_SCALE * (corners - centre)
-        draw.polygon([to_pixels(x, y) for x, y in drawn], fill=CAR, outline=START)
+        draw.polygon([at(x, y) for x, y in drawn], fill=CAR, outline=START)
         front = (drawn[0] + drawn[1]) / 2
-        draw.line([to_pixels(*centre), to_pixels(*front)], fill=CAPTION_TEXT, width=2)
+        draw.line([at(*centre), at(*front)], fill=CAPTION_TEXT, width=2)
+    if ball is not None:
+        bx, by = at(ball[0], ball[1])
+        radius = max(ball[2] * scale * CAR_DRAWN_SCALE, 4.0)
+        draw.ellipse([bx - radius, by - radius, bx + radius, by + radius], fill=CAR, outline=START)
     return np.asarray(image, dtype=np.uint8)
 
 

@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from amtc.envs.observations import student_space
+from amtc.envs.observations import CAR_SPEC
+from amtc.envs.worlds import WorldSpec
 
 PER_AGENT = "per_agent"
 SHARED = "shared"
@@ -35,9 +36,9 @@ def check_observation_format(value: object) -> str:
     return value
 
 
-def shared_space(n_teachers: int) -> spaces.Dict:
-    """The ``"shared"`` format's space: the student's space plus the one-hot ``role``."""
-    student = student_space()
+def shared_space(n_teachers: int, spec: WorldSpec = CAR_SPEC) -> spaces.Dict:
+    """The ``"shared"`` format's space: the student's space (of ``spec``'s world) plus the one-hot ``role``."""
+    student = spec.student_space()
     return spaces.Dict(
         {
             "occupancy": student["occupancy"],
@@ -47,9 +48,9 @@ def shared_space(n_teachers: int) -> spaces.Dict:
     )
 
 
-def shared_flat_space(n_teachers: int) -> spaces.Box:
+def shared_flat_space(n_teachers: int, spec: WorldSpec = CAR_SPEC) -> spaces.Box:
     """The ``"shared_flat"`` format's space: :func:`shared_space` flattened, float32."""
-    return spaces.flatten_space(shared_space(n_teachers))
+    return spaces.flatten_space(shared_space(n_teachers, spec))
 
 
 class SharedObservations:
@@ -59,16 +60,17 @@ class SharedObservations:
     student ``n_teachers``); ``flat`` picks ``"shared_flat"`` over ``"shared"``.
     """
 
-    def __init__(self, n_teachers: int, flat: bool):
+    def __init__(self, n_teachers: int, flat: bool, spec: WorldSpec = CAR_SPEC):
         self.n_teachers = n_teachers
         self.flat = flat
-        self._dict_space = shared_space(n_teachers)
+        self.spec = spec
+        self._dict_space = shared_space(n_teachers, spec)
         self._state_size = self._dict_space["state"].shape[0]
         self._occupancy_shape = self._dict_space["occupancy"].shape
 
     def space(self) -> spaces.Space:
         """A new space object (each agent gets its own, all equal)."""
-        return shared_flat_space(self.n_teachers) if self.flat else shared_space(self.n_teachers)
+        return shared_flat_space(self.n_teachers, self.spec) if self.flat else shared_space(self.n_teachers, self.spec)
 
     def __call__(self, role: int, observation: dict[str, np.ndarray]) -> dict[str, np.ndarray] | np.ndarray:
         state = np.zeros(self._state_size, np.float32)

@@ -14,9 +14,12 @@
 | Shared formats     | `observation_format="shared"` / `"shared_flat"`: one space for all |
 
 The adversarial multi-teacher curriculum game (Adversarial Multi-Teacher Curriculum Design with
-Traces, 2023) over one resettable car world (:class:`amtc.envs.world.CarWorld`). Teachers set goals
-for a goal-conditioned student by driving there; a teacher scores when the student then fails to
-reach its goal, the student scores when it succeeds.
+Traces, 2023) over one resettable world: the car (:class:`amtc.envs.world.CarWorld`, the default;
+everything below describes it) or Gymnasium-Robotics' PointMaze (``world="point_maze"``,
+:class:`amtc.envs.point_maze.PointMazeWorld`), or a world of one's own
+(:class:`amtc.envs.worlds.World`). Teachers set goals for a goal-conditioned student by driving
+there; a teacher scores when the student then fails to reach its goal, the student scores when
+it succeeds.
 
 An episode is ``N * m`` trials (``N = n_teachers``, ``m = goals_per_teacher``). Trial ``k``:
 
@@ -113,8 +116,9 @@ raises ``RuntimeError`` until ``reset()``.
 teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, student_steps=375,
                        success_radius=1.0, student_success_reward=5.0,
                        student_failure_reward=0.0, teacher_success_reward=-5.0,
-                       teacher_failure_reward=5.0, layout="random", goal_offset=None,
-                       render_mode=None, observation_format="per_agent", maps=True)
+                       teacher_failure_reward=5.0, layout=None, goal_offset=None,
+                       render_mode=None, observation_format="per_agent", maps=True,
+                       world="car", maze="UMaze")
 ```
 
 - ``n_teachers``: number of teachers N (>= 1).
@@ -124,8 +128,9 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``success_radius``: distance to the goal that counts as reaching it (m, > 0).
 - ``student_success_reward``, ``student_failure_reward``, ``teacher_success_reward`` (the
   student succeeded on the teacher's goal), ``teacher_failure_reward``: finite numbers.
-- ``layout``: passed to :class:`~amtc.envs.world.CarWorld`: ``"random"``, ``"racetrack"``,
-  ``"empty"``, a :class:`~amtc.envs.layouts.RandomLayout` or a list of boxes.
+- ``layout``: passed to :class:`~amtc.envs.world.CarWorld`: ``"random"`` (what None means),
+  ``"racetrack"``, ``"empty"``, a :class:`~amtc.envs.layouts.RandomLayout` or a list of boxes;
+  other worlds take none.
 - ``goal_offset``: ``None`` (default) or ``(low, high)``: the goal gets ``+U(low, high)`` m on
   each axis, then is clamped to ``|x|, |y| <= 10.5`` m (0.5 m inside the walls), so no goal
   lies outside the arena; ``low`` and ``high`` must lie in [-11, 11] m (half the arena). The
@@ -136,6 +141,12 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``maps``: ``True`` (default) draws the top-down maps; ``False`` leaves every ``occupancy`` all
   zeros (still in the space), for learners that read the state alone: the trainer's runs whose
   networks do not read the map (``network.map_view: none``) step faster this way.
+- ``world``: ``"car"`` (default) or ``"point_maze"``: a ball in one of Gymnasium-Robotics' mazes
+  (the ``maze`` extra), action a force in ``[-1, 1]^2``, state ``[x, y, vx, vy]`` (4,) for the
+  teachers and (6,) with the goal for the student, maps of the maze's walls; its
+  :class:`~amtc.envs.worlds.WorldSpec` gives the spaces (``game.world_spec``).
+- ``maze``: the maze of ``world="point_maze"``: ``"UMaze"`` (default), ``"Open"``, ``"Medium"`` or
+  ``"Large"``.
 
 Invalid values raise ``ValueError`` naming the argument. ``env()`` wraps ``raw_env()`` in
 PettingZoo's ``OrderEnforcingWrapper`` only: the out-of-bounds wrappers would turn the clipping
@@ -174,6 +185,8 @@ bookkeeping) for an exact resume.
 * v0: Initial release (amtc 0.1.0).
 * v0: ``observation_format`` added (``"shared"``, ``"shared_flat"``); the default is unchanged.
 * v0: ``maps`` added (``False``: no maps drawn); the default is unchanged.
+* v0: ``world`` and ``maze`` added (PointMaze); ``layout``'s default is now None, meaning
+  ``"random"`` as before; the car's game is unchanged.
 """
 
 from __future__ import annotations
@@ -187,12 +200,11 @@ import numpy as np
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
-from amtc.envs.layouts import ARENA_HALF
-from amtc.envs.observations import action_space, student_observation, student_space, teacher_observation, teacher_space
-from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, draw_top_down
+from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE, reached
 from amtc.envs.shared_observations import PER_AGENT, SHARED_FLAT, SharedObservations, check_observation_format
-from amtc.envs.world import CarWorld, resolve_layout
+from amtc.envs.world import resolve_layout
+from amtc.envs.worlds import WORLDS, make_world, world_spec
 
 logger = logging.getLogger(__name__)
 
@@ -232,7 +244,7 @@ def _finite(name: str, value: Any) -> float:
     return number
 
 
-def _goal_offset(value: Any) -> tuple[float, float] | None:
+def _goal_offset(value: Any, half_extent: float) -> tuple[float, float] | None:
     if value is None:
         return None
     try:
@@ -242,8 +254,8 @@ def _goal_offset(value: Any) -> tuple[float, float] | None:
     low, high = _finite("goal_offset low", low), _finite("goal_offset high", high)
     if low > high:
         raise ValueError(f"goal_offset must have low <= high, got {value!r}")
-    if max(abs(low), abs(high)) > ARENA_HALF:
-        raise ValueError(f"goal_offset bounds must lie in [-{ARENA_HALF}, {ARENA_HALF}] m (half the arena), "
+    if max(abs(low), abs(high)) > half_extent:
+        raise ValueError(f"goal_offset bounds must lie in [-{half_extent:g}, {half_extent:g}] m (half the world), "
                          f"got {value!r}")
     return low, high
 
@@ -269,11 +281,13 @@ class raw_env(AECEnv):
         student_failure_reward: float = 0.0,
         teacher_success_reward: float = -5.0,
         teacher_failure_reward: float = 5.0,
-        layout: Any = "random",
+        layout: Any = None,
         goal_offset: tuple[float, float] | None = None,
         render_mode: str | None = None,
         observation_format: str = PER_AGENT,
         maps: bool = True,
+        world: str = "car",
+        maze: str = "UMaze",
     ):
         super().__init__()
         self.n_teachers = _positive_int("n_teachers", n_teachers)
@@ -287,15 +301,22 @@ class raw_env(AECEnv):
         self.student_failure_reward = _finite("student_failure_reward", student_failure_reward)
         self.teacher_success_reward = _finite("teacher_success_reward", teacher_success_reward)
         self.teacher_failure_reward = _finite("teacher_failure_reward", teacher_failure_reward)
-        self.goal_offset = _goal_offset(goal_offset)
+        if world not in WORLDS:
+            raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        if world != "car" and layout is not None:
+            raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
+        self.world_spec = world_spec(world, maze)
+        self.goal_offset = _goal_offset(goal_offset, min(self.world_spec.half_extent))
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         self.render_mode = render_mode
         self.observation_format = check_observation_format(observation_format)
-        try:
-            resolve_layout(layout)
-        except ValueError as error:
-            raise ValueError(f"layout: {error}") from error
+        layout = "random" if layout is None and world == "car" else layout
+        if world == "car":
+            try:
+                resolve_layout(layout)
+            except ValueError as error:
+                raise ValueError(f"layout: {error}") from error
 
         self.teachers = [f"teacher_{i}" for i in range(self.n_teachers)]
         self.possible_agents = [*self.teachers, STUDENT]
@@ -303,11 +324,12 @@ class raw_env(AECEnv):
         self._roles = {agent: index for index, agent in enumerate(self.possible_agents)}
         self._shared = None
         if self.observation_format != PER_AGENT:
-            self._shared = SharedObservations(self.n_teachers, flat=self.observation_format == SHARED_FLAT)
+            self._shared = SharedObservations(self.n_teachers, flat=self.observation_format == SHARED_FLAT,
+                                              spec=self.world_spec)
         self.observation_spaces = {agent: self._space_for(agent) for agent in self.possible_agents}
-        self.action_spaces = {agent: action_space() for agent in self.possible_agents}
+        self.action_spaces = {agent: self.world_spec.action_space() for agent in self.possible_agents}
         self.agents: list[str] = []
-        self.world = CarWorld(layout=layout, maps=maps)
+        self.world, _ = make_world(world, layout=layout, maze=maze, maps=maps)
 
     # Spaces ----------------------------------------------------------------------------------
 
@@ -318,7 +340,7 @@ class raw_env(AECEnv):
         """The agent's observation space in the chosen format."""
         if self._shared is not None:
             return self._shared.space()
-        return student_space() if agent == STUDENT else teacher_space()
+        return self.world_spec.student_space() if agent == STUDENT else self.world_spec.teacher_space()
 
     def action_space(self, agent: str):
         return self.action_spaces[agent]
@@ -402,13 +424,12 @@ class raw_env(AECEnv):
         """After a teacher's step: on its last one, set the goal and hand the start to the student."""
         if self._phase_step < self.teacher_steps:
             return self._turn_info()
-        self._frozen[teacher] = teacher_observation(self.world)
+        self._frozen[teacher] = self.world_spec.teacher_observation(self.world)
         self._teacher_path = tuple(self.world.path)
         x, y = self.world.position
         if self.goal_offset is not None:
             dx, dy = self.world.rng.uniform(*self.goal_offset, size=2)
-            limit = ARENA_HALF - GOAL_WALL_MARGIN
-            x, y = min(max(x + float(dx), -limit), limit), min(max(y + float(dy), -limit), limit)
+            x, y = self.world_spec.clamp_goal(x + float(dx), y + float(dy), GOAL_WALL_MARGIN)
         self._goal = (x, y)
         info = self._turn_info()
         self.world.restore(self._start)
@@ -474,27 +495,20 @@ class raw_env(AECEnv):
             return {key: value.copy() for key, value in frozen.items()}
         if agent == STUDENT:
             return self._student_view()
-        return teacher_observation(self.world)
+        return self.world_spec.teacher_observation(self.world)
 
     def _student_view(self) -> dict[str, np.ndarray]:
         """The student's view of the world now, with the current goal (the start before it is set)."""
         goal = self._start_position if self._goal is None else self._goal
-        return student_observation(self.world, goal, self.success_radius)
+        return self.world_spec.student_observation(self.world, goal, self.success_radius)
 
     def render(self) -> np.ndarray | None:
         """An RGB picture (480, 480, 3) of the current trial: start, goal, both paths, the car."""
         if self.render_mode is None:
             logger.warning("render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
-        x, y, _, _, yaw, _, _ = self.world.state()
-        return draw_top_down(
-            self.world.layout,
-            car_pose=(float(x), float(y), float(yaw) * math.pi),
-            goal=self._goal,
-            goal_radius=self.success_radius,
-            start=self._start_position,
-            paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)),
-        )
+        return self.world.render(goal=self._goal, goal_radius=self.success_radius, start=self._start_position,
+                                 paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)))
 
     # Saving to disk ---------------------------------------------------------------------------
 

@@ -41,6 +41,7 @@ import pybullet as p
 from amtc.envs import layouts, raster
 from amtc.envs.car import Car, check_action, load_data_path
 from amtc.envs.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
+from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 
 GRAVITY = -10.0
@@ -473,19 +474,27 @@ class CarWorld:
         """A point of the current layout's free space, ``margin`` clear, from the world's rng."""
         return layouts.sample_free_point(self.layout, self.rng, margin)
 
+    def draw_goal(self, rng: np.random.Generator, start: Sequence[float], margin: float, low: float,
+                  high: float | None) -> tuple[float, float] | None:
+        """One try at a free goal ``low`` to ``high`` m from ``start`` and reachable from it, on the
+        current layout (:func:`amtc.envs.reachability.draw_reachable_goal`); None when it fails."""
+        return draw_reachable_goal(self.layout, rng, start, margin, low, high)
+
     def render(
         self,
         goal: tuple[float, float] | None = None,
         paths: Sequence[tuple[Sequence[tuple[float, float]], tuple[int, int, int]]] | None = None,
         goal_radius: float = 1.0,
+        start: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far."""
+        """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far
+        (``start``: where the start is marked, the path's first point unless given)."""
         x, y, _, _, yaw, _, _ = self._pose
         if paths is None:
             paths = [(self.path, STUDENT_PATH)]
         return draw_top_down(
             self.layout, car_pose=(x, y, yaw), goal=goal, goal_radius=goal_radius,
-            start=self.path[0], paths=paths,
+            start=self.path[0] if start is None else start, paths=paths,
         )
 
     # Lifetime --------------------------------------------------------------------------------
