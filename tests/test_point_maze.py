@@ -95,3 +95,51 @@ def test_a_snapshot_of_another_world_is_refused(world):
     with pytest.raises(ValueError, match="another PointMazeWorld"):
         world.restore(other.snapshot())
     other.close()
+
+
+def test_the_game_passes_pettingzoo_s_api_test_in_the_maze_and_replays_from_a_seed():
+    from pettingzoo.test import api_test
+
+    from amtc.envs import teacher_student_v0
+
+    game = teacher_student_v0.env(world="point_maze", teacher_steps=15, student_steps=20)
+    api_test(game, num_cycles=300)
+    assert game.observation_space("teacher_0")["state"].shape == (4,)
+    assert game.observation_space("student_0")["state"].shape == (6,)
+
+    def play(seed):
+        game.reset(seed=seed)
+        rng, seen = np.random.default_rng(0), []
+        for agent in game.agent_iter(max_iter=200):
+            observation, reward, terminated, truncated, _ = game.last()
+            seen.append((agent, observation["state"].copy(), reward))
+            game.step(None if terminated or truncated else rng.uniform(-1, 1, 2).astype(np.float32))
+        return seen
+
+    first, second = play(4), play(4)
+    assert all(a == b and np.array_equal(x, y) and r == s for (a, x, r), (b, y, s) in zip(first, second))
+    game.close()
+
+
+def test_the_student_starts_exactly_where_the_teacher_started():
+    from amtc.envs import teacher_student_v0
+
+    game = teacher_student_v0.raw_env(world="point_maze", teacher_steps=10, student_steps=5)
+    game.reset(seed=2)
+    start = game.observe("teacher_0")["state"].copy()
+    for _ in range(10):
+        game.step(np.array([0.8, -0.3], np.float32))
+    assert game.agent_selection == "student_0"
+    assert np.array_equal(game.observe("student_0")["state"][:4], start)
+    assert game.goal != game.start_position
+    game.close()
+
+
+def test_the_ball_touches_a_wall_only_once_it_reaches_one(world):
+    world.reset(options={"pose": (1.0, 1.0)})
+    touches = []
+    for _ in range(60):
+        world.step(np.array([1.0, 0.0]))
+        touches.append(world.touching())
+    first = touches.index(True)
+    assert first > 3 and not any(touches[:first]) and world.position[0] > 1.3

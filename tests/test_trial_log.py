@@ -77,7 +77,7 @@ def test_a_goal_behind_a_box_is_marked_blocked_on_the_trials_map_as_the_exact_ge
     assert not raster.segment_crosses(raster.obstacle_map(box), (0.0, 3.0), (6.0, 3.0))
 
 
-@pytest.mark.parametrize("blocked, cell", [(None, ""), (True, 1), (False, 0)])
+@pytest.mark.parametrize("blocked, cell", [(None, None), (True, 1), (False, 0)])
 def test_goal_blocked_is_written_as_1_0_or_empty_when_the_trial_kept_no_map(blocked, cell):
     row = trial_row(dataclasses.replace(record(0, 0, False), goal_blocked=blocked))
     assert row["goal_blocked"] == cell

@@ -132,6 +132,7 @@ class PointMazeWorld:
         self._mujoco = mujoco
         self._state_spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state_size = mujoco.mj_stateSize(self._point.model, self._state_spec)
+        self._ground = mujoco.mj_name2id(self._point.model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
         self.free = [(int(r), int(c)) for r, c in zip(*np.nonzero(self.maze_map == 0))]
         self.layout: Layout = tuple(Box(*self.cell_centre((r, c)), self.scaling, self.scaling)
                                     for r, c in zip(*np.nonzero(self.maze_map == 1)))
@@ -301,6 +302,12 @@ class PointMazeWorld:
         if goal is not None:
             raster.draw_disc(grid[2], float(goal[0]), float(goal[1]), goal_radius)
         return grid
+
+    def touching(self) -> bool:
+        """Whether the ball touches a wall after the last step (MuJoCo's contacts, the floor's left out)."""
+        data = self._point.data
+        ground = self._ground
+        return any(ground not in (data.contact[i].geom1, data.contact[i].geom2) for i in range(data.ncon))
 
     def clearance(self, x: float, y: float) -> float:
         """Distance from a point to the nearest wall cell (negative inside one)."""

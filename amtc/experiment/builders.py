@@ -12,10 +12,9 @@ import os
 import numpy as np
 import torch
 
-from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.envs.layouts import RandomLayout
-from amtc.envs.observations import student_space, teacher_space
 from amtc.envs.rules import has_teachers, teachers_learn
+from amtc.envs.worlds import WorldSpec, world_spec
 from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalEnvPool, EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
@@ -25,16 +24,25 @@ from amtc.learning.replay import make_buffer, packed_size
 from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
-from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from amtc.rollout.rows import STUDENT_GROUP, teacher_group, view_shapes
+
+
+def run_world(config: Config) -> WorldSpec:
+    """The spec of the world the run plays in (``game.world``, ``game.maze``)."""
+    return world_spec(config.game.world, config.game.maze)
 
 
 def game_kwargs(config: Config) -> dict:
     game = config.game
-    layout = RandomLayout(n_boxes=game.n_boxes, gap=game.box_gap) if game.layout == "random" else game.layout
+    if game.world == "car":
+        layout = RandomLayout(n_boxes=game.n_boxes, gap=game.box_gap) if game.layout == "random" else game.layout
+        where = dict(layout=layout)
+    else:
+        where = dict(world=game.world, maze=game.maze)
     kwargs = dict(
         n_teachers=game.n_teachers, goals_per_teacher=game.goals_per_teacher,
         teacher_steps=game.teacher_steps, student_steps=game.student_steps,
-        success_radius=game.success_radius, layout=layout,
+        success_radius=game.success_radius, **where,
         student_success_reward=game.student_success_reward,
         student_failure_reward=game.student_failure_reward,
         teacher_success_reward=game.teacher_success_reward,
@@ -81,25 +89,31 @@ def make_agents(config: Config, device: torch.device) -> dict[str, TD3Agent]:
     if td3.student_n_step > 1:
         student_hyper = dataclasses.replace(student_hyper, n_step=True)
     agents: dict[str, TD3Agent] = {}
+    world = run_world(config)
+    shapes = view_shapes(world)
     if teachers_learn(config.game.curriculum):
         for k in range(config.game.n_teachers):
+            state_dim, channels = shapes["teacher"]
             agents[teacher_group(k)] = make_agent(
-                state_dim=7, map_channels=2, network=network, hyperparameters=teacher_hyper, device=device
+                state_dim=state_dim, map_channels=channels, network=network, hyperparameters=teacher_hyper,
+                device=device, world=world,
             )
     use_bc = config.bc.weight > 0 and has_teachers(config.game.curriculum)
     teacher_actors = [agents[teacher_group(k)].actor for k in range(config.game.n_teachers)] \
         if teachers_learn(config.game.curriculum) else []
+    state_dim, channels = shapes["student"]
     agents[STUDENT_GROUP] = make_agent(
-        state_dim=9, map_channels=3, network=network, hyperparameters=student_hyper,
+        state_dim=state_dim, map_channels=channels, network=network, hyperparameters=student_hyper,
         bc_target=config.bc.target if use_bc else None, bc_weight=config.bc.weight,
-        teacher_actors=teacher_actors, device=device,
+        teacher_actors=teacher_actors, device=device, world=world,
     )
     return agents
 
 
 def make_policies(config: Config, agents: dict[str, TD3Agent], explore: bool) -> dict:
     """The collection policy of every group: uniform random during warm-up and for random teachers."""
-    uniform = UniformPolicy(ACTION_LOW, ACTION_HIGH)
+    world = run_world(config)
+    uniform = UniformPolicy(world.action_low, world.action_high)
     policies = {}
     for k in range(config.game.n_teachers):
         group = teacher_group(k)
@@ -139,16 +153,18 @@ def replay_bytes(config: Config, groups) -> int:
         return sum(int(np.prod(stored_shape(name, part.shape))) * part.dtype.itemsize
                    for name, part in space.spaces.items())
 
+    world = run_world(config)
+    student_space, teacher_space = world.student_space(), world.teacher_space()
     action, step = 2 * 4, 4 + 3  # float32 action; float32 reward and three bool flags
-    per_group = {"trace": size(student_space()) + action}
+    per_group = {"trace": size(student_space) + action}
     total = 0
     for group in groups:
         if group in per_group:
             total += per_group[group]
         elif group == STUDENT_GROUP:
-            total += 2 * size(student_space()) + action + step + 8  # + int64 teacher index
+            total += 2 * size(student_space) + action + step + 8  # + int64 teacher index
         else:
-            total += 2 * size(teacher_space()) + action + step
+            total += 2 * size(teacher_space) + action + step
     return total * config.td3.buffer_size
 
 
@@ -204,7 +220,8 @@ def make_eval_sets(config: Config, test: bool = False) -> dict:
         drawn += [("test", config.game.layout, config.eval.test_goals, config.eval.test_seed),
                   ("test_racetrack", "racetrack", config.eval.test_racetrack_goals, config.eval.test_seed + 1)]
     common = dict(n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
-                  success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance)
+                  success_radius=config.game.success_radius, max_distance=config.eval.max_goal_distance,
+                  world=config.game.world, maze=config.game.maze)
     return {name: make_eval_cases(layout, n, seed, **common) for name, layout, n, seed in drawn if n}
 
 
@@ -220,7 +237,8 @@ def make_hard_set(config: Config) -> dict:
                                     n_boxes=config.game.n_boxes, box_gap=config.game.box_gap,
                                     success_radius=config.game.success_radius,
                                     min_distance=eval_config.hard_min_distance,
-                                    max_distance=eval_config.hard_max_distance)}
+                                    max_distance=eval_config.hard_max_distance,
+                                    world=config.game.world, maze=config.game.maze)}
 
 
 def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | None = None,
@@ -231,7 +249,8 @@ def evaluate(actor, eval_sets: dict, config: Config, device, max_steps: int | No
     return {
         name: evaluate_student(actor, cases, max_steps=config.eval.max_steps if max_steps is None else max_steps,
                                success_radius=config.game.success_radius,
-                               num_envs=config.collector.num_envs, device=device, pool=pool, contacts=contacts)
+                               num_envs=config.collector.num_envs, device=device, pool=pool, contacts=contacts,
+                               world=config.game.world, maze=config.game.maze)
         for name, cases in eval_sets.items()
     }
 
@@ -240,4 +259,4 @@ def make_eval_pool(config: Config) -> EvalEnvPool:
     """The envs a run's evaluations share (``close`` it when the run ends); they draw maps only if the
     run's networks read them."""
     return EvalEnvPool(config.collector.num_envs, config.eval.max_steps, config.game.success_radius,
-                       maps=reads_maps(config))
+                       maps=reads_maps(config), world=config.game.world, maze=config.game.maze)

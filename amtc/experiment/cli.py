@@ -335,8 +335,8 @@ def evaluate_main(argv: list[str] | None = None) -> int:
         if gif is not None:
             shown = {EVAL_SET_TITLES.get(name, name): cases[: args.gif_attempts]
                      for name, cases in sets.items()}
-            save_attempts_gif(actor, shown, gif, max_steps=max_steps,
-                              success_radius=config.game.success_radius, device=device)
+            save_attempts_gif(actor, shown, gif, max_steps=max_steps, success_radius=config.game.success_radius,
+                              device=device, world=config.game.world, maze=config.game.maze)
             print(f"\nGIF saved to {gif}")
     except (UserError, ConfigError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -51,7 +51,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import yaml
 
+from amtc.envs.point_maze import MAZES
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
+from amtc.envs.worlds import WORLDS
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -202,6 +204,10 @@ class GameConfig(_Section):
     """teachers (the method), random (random teachers that never learn) or none (the student alone)."""
     goal_distance: tuple[float, ...] | None = None
     """null, or [low, high] (m), with curriculum none only: the student's random goals that far away and reachable."""
+    world: str = "car"
+    """The world: car (PyBullet, the paper's) or point_maze (Gymnasium-Robotics' PointMaze, the maze extra)."""
+    maze: str = "UMaze"
+    """The maze of point_maze: UMaze, Open, Medium or Large."""
 
     @property
     def goals_per_episode(self) -> int:
@@ -220,6 +226,10 @@ class GameConfig(_Section):
         self._choice("layout", LAYOUTS)
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
+        self._choice("world", WORLDS)
+        self._choice("maze", tuple(MAZES))
+        if self.world != "car" and self.layout != "random":
+            raise ConfigError(f"game.layout ({self.layout}) is the car world's; the {self.world} world has none")
         if self.goal_offset is not None:
             low, high = self._pair("goal_offset")
             self._require("goal_offset", low <= high, "[low, high] with low <= high")
@@ -556,6 +566,14 @@ class Config(_Section):
                 f"{self.game.student_failure_reward}): the student's hindsight copies earn it on every "
                 f"step, so undiscounted returns have no bound to clip to"
             )
+        if self.game.world != "car":
+            racetrack = [key for key in ("racetrack_goals", "test_racetrack_goals") if getattr(self.eval, key)]
+            if racetrack:
+                raise ConfigError(f"eval.{racetrack[0]} must be 0 when game.world is {self.game.world}: the "
+                                  f"racetrack is the car world's held-out layout")
+            if self.network.car_frame or self.network.goal_bearing or self.network.egocentric:
+                raise ConfigError(f"network.car_frame, goal_bearing and egocentric must be false when game.world is "
+                                  f"{self.game.world}: its body has no heading, so no frame of its own")
         if self.game.curriculum == NO_CURRICULUM and self.her.traces:
             raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:

@@ -43,7 +43,8 @@ from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import ARENA_HALF, Layout, RandomLayout
 from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import CAPTION_TEXT, draw_caption
-from amtc.envs.world import TIME_STEP, resolve_layout
+from amtc.envs.world import resolve_layout
+from amtc.envs.worlds import make_world, world_spec
 from amtc.experiment.files import UserError, atomic_write_bytes
 
 logger = logging.getLogger(__name__)
@@ -139,8 +140,15 @@ def make_eval_cases(
     min_distance: float = 2.0,
     max_distance: float | None = None,
     max_tries: int = 1000,
+    world: str = "car",
+    maze: str = "UMaze",
 ) -> tuple[EvalCase, ...]:
     """``n`` reachable cases drawn from ``numpy.random.default_rng(seed)`` alone.
+
+    In another world than the car's (``world``, ``maze``), ``layout``, ``n_boxes``, ``box_gap`` and
+    ``margin`` are the car's and unused: the world draws the start (at rest, heading 0) and the
+    goal (:meth:`amtc.envs.worlds.World.draw_goal`, from its free points and its own reachability)
+    from the same generator, and every case's layout is the world's walls.
 
     ``layout``: ``"random"`` (a fresh ``RandomLayout(n_boxes, gap=box_gap)`` per case),
     ``"racetrack"``, ``"empty"``, a :class:`RandomLayout` or boxes. Start and goal are free
@@ -166,6 +174,8 @@ def make_eval_cases(
         raise ValueError(f"max_distance ({max_distance!r}) must exceed min_distance ({min_distance})")
     if not (isinstance(max_tries, int) and max_tries > 0):
         raise ValueError(f"max_tries must be a positive integer, got {max_tries!r}")
+    if world != "car":
+        return _world_cases(world, maze, n, seed, min_distance, max_distance, max_tries)
     source = _layout_source(layout, n_boxes, box_gap)
     rng = np.random.default_rng(seed)
     cases = []
@@ -183,6 +193,29 @@ def make_eval_cases(
                 f"case {number}: no reachable start and goal {min_distance}-{max_distance} m apart "
                 f"with margin {margin} m found in {max_tries} tries"
             )
+    return tuple(cases)
+
+
+def _world_cases(world: str, maze: str, n: int, seed: int, min_distance: float, max_distance: float | None,
+                 max_tries: int) -> tuple[EvalCase, ...]:
+    """:func:`make_eval_cases` in a world other than the car's."""
+    body, _ = make_world(world, maze=maze)
+    rng = np.random.default_rng(seed)
+    cases = []
+    try:
+        for number in range(n):
+            for _ in range(max_tries):
+                body.rng = rng
+                start = body.sample_free_point(body.spawn_margin)
+                goal = body.draw_goal(rng, start, body.spawn_margin, min_distance, max_distance)
+                if goal is not None:
+                    cases.append(EvalCase(body.layout, (start[0], start[1], 0.0), goal))
+                    break
+            else:
+                raise ValueError(f"case {number}: no reachable start and goal {min_distance}-{max_distance} m "
+                                 f"apart found in the {world} world in {max_tries} tries")
+    finally:
+        body.close()
     return tuple(cases)
 
 
@@ -243,9 +276,12 @@ class EvalEnvPool:
     ``maps=False`` the envs draw no maps, for students that read the state alone.
     """
 
-    def __init__(self, num_envs: int, max_steps: int, success_radius: float, maps: bool = True):
+    def __init__(self, num_envs: int, max_steps: int, success_radius: float, maps: bool = True,
+                 world: str = "car", maze: str = "UMaze"):
         self.max_steps, self.success_radius = max_steps, success_radius
-        self.envs = [_make_env(max_steps, success_radius, maps=maps) for _ in range(num_envs)]
+        self.world, self.maze = world, maze
+        self.envs = [_make_env(max_steps, success_radius, maps=maps, world=world, maze=maze)
+                     for _ in range(num_envs)]
 
     def take(self, count: int, max_steps: int, success_radius: float) -> list[GoalReachingEnv]:
         if (max_steps, success_radius) != (self.max_steps, self.success_radius) or count > len(self.envs):
@@ -259,7 +295,11 @@ class EvalEnvPool:
         self.envs = []
 
 
-def _make_env(max_steps: int, success_radius: float, render: bool = False, maps: bool = True) -> GoalReachingEnv:
+def _make_env(max_steps: int, success_radius: float, render: bool = False, maps: bool = True,
+              world: str = "car", maze: str = "UMaze") -> GoalReachingEnv:
+    if world != "car":
+        return GoalReachingEnv(world=world, maze=maze, max_steps=max_steps, success_radius=success_radius,
+                               render_mode="rgb_array" if render else None, maps=maps)
     return GoalReachingEnv(layout="empty", max_steps=max_steps, success_radius=success_radius,
                            spawn_margin=_WORLD_SPAWN_MARGIN, render_mode="rgb_array" if render else None, maps=maps)
 
@@ -274,6 +314,8 @@ def _run(
     observer: StepObserver | None = None,
     pool: EvalEnvPool | None = None,
     contacts: bool = False,
+    world: str = "car",
+    maze: str = "UMaze",
 ) -> EvalResult:
     """Attempt every case once, ``num_envs`` envs in lock-step, one policy call a step (the envs
     from ``pool`` when given, else built for this call); with ``contacts``, note each attempt's
@@ -304,7 +346,7 @@ def _run(
             envs.extend(pool.take(min(num_envs, count), max_steps, success_radius))
         for slot in range(min(num_envs, count)):
             if not pooled:
-                envs.append(_make_env(max_steps, success_radius, render=observer is not None))
+                envs.append(_make_env(max_steps, success_radius, render=observer is not None, world=world, maze=maze))
             running.append(None)
             observations.append(None)
             start(slot)
@@ -351,6 +393,8 @@ def evaluate_student(
     device: str | torch.device = "cpu",
     pool: EvalEnvPool | None = None,
     contacts: bool = False,
+    world: str = "car",
+    maze: str = "UMaze",
 ) -> EvalResult:
     """Attempt every case once with a deterministic ``policy`` and summarise per attempt.
 
@@ -363,7 +407,7 @@ def evaluate_student(
     """
     _check_run_arguments(cases, max_steps, success_radius, num_envs)
     result = _run(policy, cases, max_steps, success_radius, num_envs, torch.device(device), pool=pool,
-                  contacts=contacts)
+                  contacts=contacts, world=world, maze=maze)
     logger.debug(
         "evaluated %d attempts: success rate %.3f, final distance %.2f m, steps to goal %.1f",
         result.n_attempts, result.success_rate, result.final_distance, result.steps_to_goal,
@@ -420,6 +464,8 @@ def save_attempts_gif(
     success_radius: float = 1.0,
     device: str | torch.device = "cpu",
     every: int = 2,
+    world: str = "car",
+    maze: str = "UMaze",
 ) -> Path:
     """Run ``cases`` one after another and write an animated GIF of the env's top-down frames.
 
@@ -440,7 +486,7 @@ def save_attempts_gif(
         raise ValueError(f"every must be a positive integer, got {every!r}")
     frames: list[Image.Image] = []
     durations: list[int] = []
-    frame_ms = max(int(round(1000 * every * TIME_STEP)), 20)
+    frame_ms = max(int(round(1000 * every * world_spec(world, maze).time_step)), 20)
 
     def record(env: GoalReachingEnv, number: int, outcome: bool | None) -> None:
         step = env.world.steps
@@ -450,7 +496,7 @@ def save_attempts_gif(
         frames.append(Image.fromarray(draw_caption(env.render(), caption)))
         durations.append(frame_ms if outcome is None else 1000)
 
-    _run(policy, flat, max_steps, success_radius, 1, torch.device(device), observer=record)
+    _run(policy, flat, max_steps, success_radius, 1, torch.device(device), observer=record, world=world, maze=maze)
     data = io.BytesIO()
     frames[0].save(data, format="GIF", save_all=True, append_images=frames[1:],
                    duration=durations, loop=0)

@@ -46,25 +46,30 @@ logger = logging.getLogger(__name__)
 STUDENTS_DIR = Path(__file__).resolve().parents[1] / "students"
 """The shipped students: ``amtc/students/NAME.pt`` and ``NAME.yaml``."""
 
-STUDENT_STATE_DIM = 9
-STUDENT_MAP_CHANNELS = 3
+def student_view(config: Config) -> tuple[int, int]:
+    """The student's state size and map channels in the run's world (9 and 3 for the car)."""
+    from amtc.experiment.builders import run_world
+    from amtc.rollout.rows import view_shapes
+
+    return view_shapes(run_world(config))["student"]
 
 
 def make_student_actor(config: Config, device: torch.device | str = "cpu") -> TensorDictModule:
     """A fresh student actor with the run's network: what a student checkpoint's actor loads into."""
-    from amtc.experiment.builders import make_network
+    from amtc.experiment.builders import make_network, run_world
     from amtc.learning.networks import make_actor
 
-    return make_actor(state_dim=STUDENT_STATE_DIM, map_channels=STUDENT_MAP_CHANNELS,
-                      network=make_network(config), device=device)
+    state_dim, channels = student_view(config)
+    return make_actor(state_dim=state_dim, map_channels=channels, network=make_network(config), device=device,
+                      world=run_world(config))
 
 
 @dataclass(frozen=True)
 class PretrainedStudent:
     """A trained student's actor with the config it was trained under and where it came from.
 
-    Call it on one observation (``state`` (9,), ``occupancy`` (3, 75, 75)) for one action (2,), or
-    on a batch (leading dimension B) for (B, 2) actions: float32, inside the action box.
+    Call it on one observation (``state`` (9,) for the car, ``occupancy`` (3, 75, 75)) for one
+    action (2,), or on a batch (leading dimension B) for (B, 2) actions: float32, inside the action box.
     """
 
     name: str
@@ -82,8 +87,9 @@ class PretrainedStudent:
         single = state.ndim == 1
         if single:
             state, occupancy = state.unsqueeze(0), occupancy.unsqueeze(0)
-        if state.shape[-1] != STUDENT_STATE_DIM or occupancy.ndim != 4 or occupancy.shape[0] != state.shape[0]:
-            raise ValueError(f"expected state (B, {STUDENT_STATE_DIM}) and occupancy (B, 3, H, W), got "
+        state_dim, channels = student_view(self.config)
+        if state.shape[-1] != state_dim or occupancy.ndim != 4 or occupancy.shape[0] != state.shape[0]:
+            raise ValueError(f"expected state (B, {state_dim}) and occupancy (B, {channels}, H, W), got "
                              f"{tuple(state.shape)} and {tuple(occupancy.shape)}")
         device = next(self.actor.parameters()).device
         batch = TensorDict({"state": state, "occupancy": occupancy}, batch_size=[state.shape[0]]).to(device)

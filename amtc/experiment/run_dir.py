@@ -304,6 +304,13 @@ class MetricsWriter(EpisodeTable):
             return
         self._append([cells])
 
+    def clear(self, columns: Sequence[str]) -> None:
+        """Empty ``columns`` in every row, atomically (a resumed run's harder set, which belongs
+        to the row its run ends at)."""
+        indices = [self.columns.index(column) for column in columns if column in self.columns]
+        if any(row[index] for row in self._rows for index in indices):
+            self._write([[("" if k in indices else cell) for k, cell in enumerate(row)] for row in self._rows])
+
     def saved(self) -> dict[str, list]:
         """The columns and the rows written so far, as strings: what a checkpoint keeps."""
         return {"columns": list(self.columns), "rows": [list(cells) for cells in self._rows]}

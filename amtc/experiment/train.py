@@ -47,6 +47,7 @@ from amtc.experiment.builders import (
     make_policies,
     make_relabeller,
     reads_maps,
+    run_world,
 )
 from amtc.experiment.checkpoint import (
     CheckpointError,
@@ -58,7 +59,7 @@ from amtc.experiment.checkpoint import (
 )
 from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
 from amtc.experiment.final_attempts import write_final_attempts
-from amtc.experiment.run_dir import RunDir
+from amtc.experiment.run_dir import HARD_COLUMNS, RunDir
 from amtc.experiment.train_state import TrainState
 from amtc.experiment.trial_log import TrialLog
 from amtc.learning.hindsight import HindsightRelabeller
@@ -256,7 +257,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
         if not resume:
             run = RunDir.create(out, config)
             cleanup.callback(run.close)
-        assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config))
+        assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config), world=run_world(config))
         trial_log = TrialLog(run.trials, config.collector.num_envs)
         relabeller = make_relabeller(config)
         n_step = make_n_step(config)
@@ -274,6 +275,8 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             trial_log.load_state_dict(checkpoint.get("trial_log"))
             state = TrainState.from_state_dict(checkpoint["state"])
             run.metrics.truncate_after(state.episodes)
+            run.metrics.clear(HARD_COLUMNS)
+            run.final_attempts_path.unlink(missing_ok=True)
             run.trials.truncate_after(state.episodes)
             logger.info("resuming %s after episode %d", run.path, state.episodes)
         policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),

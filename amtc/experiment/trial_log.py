@@ -59,7 +59,7 @@ def trial_row(record: TrialRecord) -> dict:
         "student_steps": record.student_steps,
         "student_reward": record.student_reward,
         "teacher_reward": record.teacher_reward,
-        "goal_blocked": "" if record.goal_blocked is None else int(record.goal_blocked),
+        "goal_blocked": None if record.goal_blocked is None else int(record.goal_blocked),
     }
 
 
@@ -98,5 +98,5 @@ class TrialLog:
             return
         if len(state["pending"]) != len(self._pending):
             raise ValueError(f"saved trial log has {len(state['pending'])} games, this one {len(self._pending)}")
-        blank = {column: "" for column in LATER_TRIAL_COLUMNS}
+        blank = dict.fromkeys(LATER_TRIAL_COLUMNS)
         self._pending = [[{**blank, **row} for row in rows] for rows in state["pending"]]

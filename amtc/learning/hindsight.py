@@ -5,7 +5,8 @@ replay (Andrychowicz et al., 2017, the "future" strategy) stores each transition
 ``k`` more times, each with a goal the car actually reached later in the same attempt. For a
 relabelled goal g':
 
-- ``state[7:9]`` and ``next.state[7:9]`` become g', and the goal channel of both maps becomes
+- the goal (the student's state's last two entries, ``state[7:9]`` for the car) in ``state``
+  and ``next.state`` becomes g', and the goal channel of both maps becomes
   the disc of radius ``success_radius`` around g', drawn with the world's own raster
   (:func:`amtc.envs.raster.draw_disc`), so a relabelled sample looks exactly as the world would
   have drawn it;
@@ -32,7 +33,7 @@ from tensordict import TensorDict
 from amtc.envs import raster
 from amtc.envs.rules import reached_all
 
-GOAL = slice(7, 9)
+GOAL = slice(-2, None)
 """Where the goal sits in the student's state."""
 
 GOAL_CHANNEL = 2

@@ -63,15 +63,13 @@ from torch.nn import functional as F
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
-from amtc.envs.car import ACTION_HIGH, ACTION_LOW
-from amtc.envs.layouts import ARENA_HALF, MAP_HALF
+from amtc.envs.layouts import MAP_HALF
 from amtc.envs.raster import PIXEL_SIZE
+from amtc.envs.worlds import WorldSpec, world_spec
 
 MAP_SIZE = 75
 ACTION_DIM = 2
 MAP_VIEWS = ("full", "crop", "none")
-EGOCENTRIC_STATE = (2, 3)
-"""The entries of a state that do not depend on where the car is or how it heads: roll, pitch."""
 
 
 @dataclass(frozen=True)
@@ -166,11 +164,12 @@ LIGHT = NetworkSpec(
 PRESETS = {"paper": PAPER, "light": LIGHT}
 
 
-def make_action_spec(device: torch.device | str | None = None) -> Bounded:
-    """The action box [throttle in [0, 1], steer in [-0.6, 0.6]] as a TorchRL spec."""
+def make_action_spec(device: torch.device | str | None = None, world: WorldSpec | None = None) -> Bounded:
+    """The world's action box (the car's: [throttle in [0, 1], steer in [-0.6, 0.6]]) as a TorchRL spec."""
+    world = world_spec() if world is None else world
     return Bounded(
-        low=torch.as_tensor(ACTION_LOW),
-        high=torch.as_tensor(ACTION_HIGH),
+        low=torch.as_tensor(world.action_low),
+        high=torch.as_tensor(world.action_high),
         shape=(ACTION_DIM,),
         dtype=torch.float32,
         device=device,
@@ -186,51 +185,66 @@ def _mlp(in_features: int, hidden: tuple[int, ...], out_features: int) -> nn.Seq
     return nn.Sequential(*layers)
 
 
-def car_frame_size(state_dim: int) -> int:
+def is_student_state(state_dim: int, world: WorldSpec | None = None) -> bool:
+    """Whether a state of ``state_dim`` entries is the student's (the body's state, then the goal)."""
+    return state_dim == (world_spec() if world is None else world).state_dim + 2
+
+
+def car_frame_size(state_dim: int, world: WorldSpec | None = None) -> int:
     """Entries :func:`car_frame_features` adds: 2 (velocity), plus 3 (goal) for a student state."""
-    return 2 + (3 if state_dim >= 9 else 0)
+    return 2 + (3 if is_student_state(state_dim, world) else 0)
 
 
-def car_frame_features(state: torch.Tensor, goal_bearing: bool = False) -> torch.Tensor:
-    """``state`` with the car-frame velocity [forward, left] (m/s) appended, and for a student
-    state (9 entries, goal last) the goal [forward, left, distance] / ``ARENA_HALF`` (then, with
-    ``goal_bearing``, :func:`goal_bearing_feature` from the same car-frame goal).
+def car_frame_features(state: torch.Tensor, goal_bearing: bool = False, world: WorldSpec | None = None
+                       ) -> torch.Tensor:
+    """``state`` with the velocity in the body's frame [forward, left] (m/s) appended, and for a
+    student state (the goal last) the goal [forward, left, distance] / the world's half extent
+    (then, with ``goal_bearing``, :func:`goal_bearing_feature` from the same goal); for a world
+    whose body has a heading (the car's yaw).
 
     The world-frame state makes a network learn the rotation by the yaw before it can steer;
     these features are exact functions of the same state, so they add no information.
     """
-    extra = list(_in_car_frame(state, state[..., 5], state[..., 6]))
-    if state.shape[-1] >= 9:
-        dx, dy = _goal_offset(state)
-        forward, left = _in_car_frame(state, dx, dy)
-        extra += [forward / ARENA_HALF, left / ARENA_HALF, torch.hypot(dx, dy) / ARENA_HALF]
+    world = world_spec() if world is None else world
+    if world.heading is None:
+        raise ValueError(f"the {world.name} world's body has no heading: it has no frame of its own")
+    vx, vy = world.velocity
+    extra = list(_in_car_frame(state, state[..., vx], state[..., vy], world))
+    if is_student_state(state.shape[-1], world):
+        dx, dy = _goal_offset(state, world)
+        forward, left = _in_car_frame(state, dx, dy, world)
+        scale = world.half_extent[0]
+        extra += [forward / scale, left / scale, torch.hypot(dx, dy) / scale]
         if goal_bearing:
             extra.append(_bearing(forward, left))
     return torch.cat([state, torch.stack(extra, dim=-1)], dim=-1)
 
 
-def _in_car_frame(state: torch.Tensor, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """A world-frame vector (x, y) as [forward, left] in the frame of the car of ``state``."""
-    yaw = state[..., 4] * math.pi
+def _in_car_frame(state: torch.Tensor, x: torch.Tensor, y: torch.Tensor, world: WorldSpec
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """A world-frame vector (x, y) as [forward, left] in the frame of the body of ``state``."""
+    yaw = state[..., world.heading] * math.pi
     cos, sin = torch.cos(yaw), torch.sin(yaw)
     return cos * x + sin * y, cos * y - sin * x
 
 
-def _goal_offset(state: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The goal of a student state (goal last) seen from the car, in the world frame (m)."""
-    return state[..., 7] - state[..., 0], state[..., 8] - state[..., 1]
+def _goal_offset(state: torch.Tensor, world: WorldSpec) -> tuple[torch.Tensor, torch.Tensor]:
+    """The goal of a student state (goal last) seen from the body, in the world frame (m)."""
+    goal = world.state_dim
+    return state[..., goal] - state[..., 0], state[..., goal + 1] - state[..., 1]
 
 
-def goal_bearing_feature(state: torch.Tensor) -> torch.Tensor:
-    """(..., 1): the goal's bearing seen from the car, atan2(left, forward) / pi in [-1, 1], for a
-    student state (9 entries, goal last).
+def goal_bearing_feature(state: torch.Tensor, world: WorldSpec | None = None) -> torch.Tensor:
+    """(..., 1): the goal's bearing seen from the body, atan2(left, forward) / pi in [-1, 1], for a
+    student state (the goal last), in a world whose body has a heading.
 
     An exact function of the state, like the car-frame goal, but one number that grows with how
     far the car must turn, where the car-frame goal turns a goal behind the car into a sign change
     of ``forward``. Teachers in short drives set almost no goals behind the car, so a feature that
     extends smoothly past the goals they do set is the one the student can extrapolate along.
     """
-    return _bearing(*_in_car_frame(state, *_goal_offset(state))).unsqueeze(-1)
+    world = world_spec() if world is None else world
+    return _bearing(*_in_car_frame(state, *_goal_offset(state, world), world)).unsqueeze(-1)
 
 
 def _bearing(forward: torch.Tensor, left: torch.Tensor) -> torch.Tensor:
@@ -315,13 +329,17 @@ class MapStateEncoder(nn.Module):
     """
 
     def __init__(self, *, state_dim: int, map_channels: int, network: NetworkSpec, extra_dim: int = 0,
-                 map_size: int = MAP_SIZE):
+                 map_size: int = MAP_SIZE, world: WorldSpec | None = None):
         super().__init__()
         if state_dim <= 0 or map_channels <= 0 or extra_dim < 0:
             raise ValueError(
                 f"state_dim and map_channels must be positive and extra_dim >= 0, got {state_dim}, "
                 f"{map_channels} and {extra_dim}"
             )
+        self.world = world = world_spec() if world is None else world
+        if (network.car_frame or network.goal_bearing) and world.heading is None:
+            raise ValueError(f"network.car_frame and network.goal_bearing need a body with a heading; the "
+                             f"{world.name} world's has none")
         layers: list[nn.Module] = []
         in_channels = map_channels
         for channels, kernel, stride in zip(network.conv_channels, network.kernels, network.strides):
@@ -331,11 +349,12 @@ class MapStateEncoder(nn.Module):
         self.crop = network.crop
         self.conv = nn.Sequential(*layers, nn.Flatten()) if self.map_view != "none" else None
         self.car_frame = network.car_frame
-        self.goal_bearing = network.goal_bearing and state_dim >= 9
-        self.egocentric = network.egocentric and state_dim >= 9
-        kept_state = len(EGOCENTRIC_STATE) if self.egocentric else state_dim
-        vector_dim = (kept_state + (car_frame_size(state_dim) if self.car_frame else 0) + int(self.goal_bearing)
-                      + extra_dim)
+        student = is_student_state(state_dim, world)
+        self.goal_bearing = network.goal_bearing and student
+        self.egocentric = network.egocentric and student
+        kept_state = len(world.pose_free) if self.egocentric else state_dim
+        vector_dim = (kept_state + (car_frame_size(state_dim, world) if self.car_frame else 0)
+                      + int(self.goal_bearing) + extra_dim)
         self.vector = nn.Sequential(nn.Linear(vector_dim, network.state_hidden), nn.ReLU())
         self.map_channels = map_channels
         self.map_size = map_size
@@ -349,11 +368,11 @@ class MapStateEncoder(nn.Module):
     def prepare(self, state: torch.Tensor, occupancy: torch.Tensor) -> EncoderInputs:
         """The inputs of the layers: exact functions of the observation."""
         if self.car_frame:
-            vector = car_frame_features(state, goal_bearing=self.goal_bearing)
+            vector = car_frame_features(state, goal_bearing=self.goal_bearing, world=self.world)
             if self.egocentric:
-                vector = vector[..., EGOCENTRIC_STATE + tuple(range(state.shape[-1], vector.shape[-1]))]
+                vector = vector[..., self.world.pose_free + tuple(range(state.shape[-1], vector.shape[-1]))]
         elif self.goal_bearing:
-            vector = torch.cat([state, goal_bearing_feature(state)], dim=-1)
+            vector = torch.cat([state, goal_bearing_feature(state, self.world)], dim=-1)
         else:
             vector = state
         if self.conv is None:
@@ -394,6 +413,7 @@ class ConvActor(nn.Module):
         action_low: torch.Tensor,
         action_high: torch.Tensor,
         map_size: int = MAP_SIZE,
+        world: WorldSpec | None = None,
     ):
         super().__init__()
         action_low = torch.as_tensor(action_low, dtype=torch.float32)
@@ -401,7 +421,7 @@ class ConvActor(nn.Module):
         if action_low.shape != action_high.shape or action_low.ndim != 1 or not (action_low < action_high).all():
             raise ValueError(f"action bounds must be 1-d with low < high, got {action_low} and {action_high}")
         self.encoder = MapStateEncoder(
-            state_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size
+            state_dim=state_dim, map_channels=map_channels, network=network, map_size=map_size, world=world
         )
         self.head = _mlp(self.encoder.out_features, network.head, action_low.numel())
         self.register_buffer("action_low", action_low)
@@ -428,11 +448,12 @@ class ConvCritic(nn.Module):
         network: NetworkSpec,
         action_dim: int = ACTION_DIM,
         map_size: int = MAP_SIZE,
+        world: WorldSpec | None = None,
     ):
         super().__init__()
         self.encoder = MapStateEncoder(
             state_dim=state_dim, map_channels=map_channels, network=network, extra_dim=action_dim,
-            map_size=map_size,
+            map_size=map_size, world=world,
         )
         self.head = _mlp(self.encoder.out_features, network.head, 1)
 
@@ -452,16 +473,19 @@ def make_actor(
     network: NetworkSpec = LIGHT,
     action_spec: Bounded | None = None,
     device: torch.device | str | None = None,
+    world: WorldSpec | None = None,
 ) -> TensorDictModule:
-    """The actor as a TensorDictModule: ["state", "occupancy"] -> ["action"]."""
+    """The actor as a TensorDictModule: ["state", "occupancy"] -> ["action"], in ``world`` (None:
+    the default world, the car), whose action box it acts in unless ``action_spec`` says otherwise."""
     if action_spec is None:
-        action_spec = make_action_spec()
+        action_spec = make_action_spec(world=world)
     module = ConvActor(
         state_dim=state_dim,
         map_channels=map_channels,
         network=network,
         action_low=action_spec.space.low.cpu(),
         action_high=action_spec.space.high.cpu(),
+        world=world,
     )
     return TensorDictModule(module, in_keys=["state", "occupancy"], out_keys=["action"]).to(device)
 
@@ -473,9 +497,11 @@ def make_critic(
     network: NetworkSpec = LIGHT,
     action_dim: int = ACTION_DIM,
     device: torch.device | str | None = None,
+    world: WorldSpec | None = None,
 ) -> ValueOperator:
     """The critic as a ValueOperator: ["state", "occupancy", "action"] -> ["state_action_value"]."""
-    module = ConvCritic(state_dim=state_dim, map_channels=map_channels, network=network, action_dim=action_dim)
+    module = ConvCritic(state_dim=state_dim, map_channels=map_channels, network=network, action_dim=action_dim,
+                        world=world)
     return ValueOperator(
         module, in_keys=["state", "occupancy", "action"], out_keys=["state_action_value"]
     ).to(device)

@@ -28,7 +28,7 @@ from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModu
 from torchrl.objectives import TD3Loss, ValueEstimators
 from torchrl.objectives.value import TD0Estimator
 
-from amtc.envs.world import TIME_STEP
+from amtc.envs.worlds import WorldSpec, world_spec
 from amtc.learning.bc_loss import BCLoss
 from amtc.learning.fast_exploration import FastExploration
 from amtc.learning.fast_step import BoundTD3Losses, ForeachSoftUpdate
@@ -122,13 +122,15 @@ def _on(batch: TensorDictBase, device: torch.device) -> TensorDictBase:
 
 
 def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bounded,
-                            device: torch.device) -> TensorDictModuleBase:
+                            device: torch.device, time_step: float | None = None) -> TensorDictModuleBase:
     """TorchRL's exploration noise for one group; the noisy action is projected onto the box.
 
     An Ornstein-Uhlenbeck step is ``n' = n - theta n dt + sigma sqrt(dt) W`` (TorchRL's form), so
-    with dt the physics step, ``theta = (1 - rho) / dt`` gives the correlation rho per step and
-    ``sigma = std * sqrt(1 - rho^2) / sqrt(dt)`` the stationary std.
+    with dt the world's step (``time_step``; None: the default world's), ``theta = (1 - rho) / dt``
+    gives the correlation rho per step and ``sigma = std * sqrt(1 - rho^2) / sqrt(dt)`` the
+    stationary std, whatever dt is.
     """
+    dt = world_spec().time_step if time_step is None else time_step
     std, rho = float(hyperparameters.exploration_sigma), float(hyperparameters.exploration_correlation)
     if rho == 0.0:
         return AdditiveGaussianModule(
@@ -136,8 +138,8 @@ def make_exploration_module(hyperparameters: TD3Hyperparameters, action_spec: Bo
         )
     return OrnsteinUhlenbeckProcessModule(
         spec=action_spec, eps_init=1.0, eps_end=1.0, annealing_num_steps=1,
-        theta=(1.0 - rho) / TIME_STEP, sigma=std * math.sqrt(1.0 - rho**2) / math.sqrt(TIME_STEP),
-        dt=TIME_STEP, action_key="action", is_init_key="is_init", device=device,
+        theta=(1.0 - rho) / dt, sigma=std * math.sqrt(1.0 - rho**2) / math.sqrt(dt),
+        dt=dt, action_key="action", is_init_key="is_init", device=device,
     )
 
 
@@ -179,6 +181,7 @@ class TD3Agent:
         vmap_critics: bool = False,
         fast: bool = True,
         device: torch.device | str = "cpu",
+        time_step: float | None = None,
     ):
         if bc_loss is not None and bc_loss.actor_network is not actor:
             raise ValueError("bc_loss must be built over this agent's actor")
@@ -212,7 +215,7 @@ class TD3Agent:
         self.target_updater = ForeachSoftUpdate(self.loss, tau=hyperparameters.tau)
         self.bound_losses = BoundTD3Losses(self.loss, bc_loss) if fast else None
 
-        self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device)
+        self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device, time_step)
         self.exploration_policy = TensorDictSequential(self.actor, self.exploration_module)
         self.collection_policy = (FastExploration(self.actor, self.exploration_module, self.action_spec) if fast
                                   else self.exploration_policy)
@@ -318,25 +321,29 @@ def make_agent(
     vmap_critics: bool = False,
     fast: bool = True,
     device: torch.device | str = "cpu",
+    world: WorldSpec | None = None,
 ) -> TD3Agent:
-    """A ``TD3Agent`` with fresh ``make_actor``/``make_critic`` networks.
+    """A ``TD3Agent`` with fresh ``make_actor``/``make_critic`` networks, in ``world`` (None: the
+    default world, the car).
 
     Teachers: ``make_agent(state_dim=7, map_channels=2, ...)``. The student:
     ``state_dim=9, map_channels=3`` and, for BC, ``bc_target`` ("policy" or "trace"),
     ``bc_weight`` and (for "policy") the teachers' actors in ``teacher_index`` order.
     """
-    actor = make_actor(state_dim=state_dim, map_channels=map_channels, network=network, device=device)
-    critic = make_critic(state_dim=state_dim, map_channels=map_channels, network=network, device=device)
+    world = world_spec() if world is None else world
+    actor = make_actor(state_dim=state_dim, map_channels=map_channels, network=network, device=device, world=world)
+    critic = make_critic(state_dim=state_dim, map_channels=map_channels, network=network, device=device, world=world)
     bc_loss = None
     if bc_target is not None:
         bc_loss = BCLoss(actor, teacher_actors, target=bc_target, weight=bc_weight)
     return TD3Agent(
         actor=actor,
         critic=critic,
-        action_spec=make_action_spec(device),
+        action_spec=make_action_spec(device, world),
         hyperparameters=hyperparameters,
         bc_loss=bc_loss,
         vmap_critics=vmap_critics,
         fast=fast,
         device=device,
+        time_step=world.time_step,
     )

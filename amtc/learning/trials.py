@@ -26,6 +26,7 @@ from tensordict import TensorDict
 
 from amtc.envs import raster
 from amtc.envs.rules import TEACHER_PHASE
+from amtc.envs.worlds import WorldSpec, world_spec
 from amtc.learning.replay import without_maps
 
 
@@ -47,7 +48,7 @@ class TrialRecord:
     ends_episode: bool = False
     """Whether it was the last trial of its episode."""
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """The student's start pose (x, y, yaw in rad)."""
+    """The student's start pose (x, y, heading in rad; 0 for a body without one)."""
     goal: tuple[float, float] = (0.0, 0.0)
     """The goal (x, y)."""
     final_distance: float = 0.0
@@ -85,9 +86,10 @@ def _transitions(rows: TensorDict, group: str, reward: torch.Tensor, terminated:
     )
 
 
-def split_trial(rows: TensorDict, game: int = 0) -> Trial:
+def split_trial(rows: TensorDict, game: int = 0, world: WorldSpec | None = None) -> Trial:
     """Transitions of one complete trial: ``rows`` [L] in time order, the last ending it, played
-    by ``game``."""
+    by ``game`` in ``world`` (None: the default world, the car)."""
+    world = world_spec() if world is None else world
     end = rows[-1]
     teacher_mask = rows["phase"] == TEACHER_PHASE
     student_rows = rows[~teacher_mask]
@@ -102,7 +104,8 @@ def split_trial(rows: TensorDict, game: int = 0) -> Trial:
     )
     student["teacher_index"] = student_rows["teacher_index"]
     first = student_rows[0]["student", "state"]
-    goal, start = first[7:9], first[:2]
+    goal, start = first[-2:], first[:2]
+    heading = 0.0 if world.heading is None else float(first[world.heading]) * math.pi
     teacher = trace = None
     n_teacher = teacher_rows.shape[0]
     if n_teacher:
@@ -136,7 +139,7 @@ def split_trial(rows: TensorDict, game: int = 0) -> Trial:
         game=game,
         trial=int(end["trial"].item()),
         ends_episode=bool(end["next", "episode_done"].item()),
-        start=(float(first[0]), float(first[1]), float(first[4]) * math.pi),
+        start=(float(first[0]), float(first[1]), heading),
         goal=(float(goal[0]), float(goal[1])),
         final_distance=float(end["next", "final_distance"].item()),
         goal_blocked=_goal_blocked(student_rows[0]["student", "occupancy"], start, goal),
@@ -160,9 +163,10 @@ class TrialAssembler:
     (:func:`amtc.learning.replay.without_maps`), so they are never copied; what is stored is the same.
     """
 
-    def __init__(self, num_games: int, keep_maps: bool = True):
+    def __init__(self, num_games: int, keep_maps: bool = True, world: WorldSpec | None = None):
         self._pending: list[list[TensorDict]] = [[] for _ in range(num_games)]
         self.keep_maps = keep_maps
+        self.world = world
 
     def add(self, batch: TensorDict) -> list[Trial]:
         """Trials completed in ``batch`` [games, time]; rows of unfinished trials are kept."""
@@ -178,7 +182,7 @@ class TrialAssembler:
             for end in ends:
                 chunks = [*self._pending[game], rows[start : end + 1]]
                 self._pending[game] = []
-                trials.append(split_trial(torch.cat(chunks) if len(chunks) > 1 else chunks[0], game))
+                trials.append(split_trial(torch.cat(chunks) if len(chunks) > 1 else chunks[0], game, self.world))
                 start = end + 1
             if start < rows.shape[0]:
                 self._pending[game].append(rows[start:].clone())

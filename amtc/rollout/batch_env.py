@@ -26,10 +26,16 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Unbounded
 from torchrl.envs import EnvBase
 
-from amtc.envs.car import ACTION_HIGH, ACTION_LOW
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, TEACHERS
 from amtc.rollout.rows import row_spec, slice_views, stack_rows, view_arrays, view_bytes
-from amtc.rollout.shards import NEXT_TRIAL, GameShard, GameShardProcess, no_curriculum_kwargs, shared_memory
+from amtc.rollout.shards import (
+    NEXT_TRIAL,
+    GameShard,
+    GameShardProcess,
+    game_world,
+    no_curriculum_kwargs,
+    shared_memory,
+)
 
 
 class TeacherStudentBatchEnv(EnvBase):
@@ -53,8 +59,9 @@ class TeacherStudentBatchEnv(EnvBase):
         sizes = [len(part) for part in np.array_split(np.arange(num_games), processes)]
         self._bounds = np.cumsum([0, *sizes]).tolist()
         self._shards: list[GameShard | GameShardProcess] = []
-        memory, memory_fd = shared_memory(view_bytes(num_games)) if processes > 1 else (None, None)
-        self._views = view_arrays(num_games, memory)
+        self.world_spec = spec = game_world(game_kwargs)
+        memory, memory_fd = shared_memory(view_bytes(num_games, spec)) if processes > 1 else (None, None)
+        self._views = view_arrays(num_games, memory, spec)
         try:
             self._shards.append(GameShard(sizes[0], curriculum, game_kwargs,
                                           slice_views(self._views, 0, sizes[0])))
@@ -74,10 +81,10 @@ class TeacherStudentBatchEnv(EnvBase):
         self._seed = seed
         self._resets = 0
         self._restored = False
-        self.observation_spec = row_spec(num_games, device)
+        self.observation_spec = row_spec(num_games, device, spec)
         self.action_spec = Bounded(
-            torch.as_tensor(ACTION_LOW).expand(num_games, 2),
-            torch.as_tensor(ACTION_HIGH).expand(num_games, 2),
+            torch.as_tensor(spec.action_low).expand(num_games, 2),
+            torch.as_tensor(spec.action_high).expand(num_games, 2),
             shape=(num_games, 2), dtype=torch.float32, device=device,
         )
         self.reward_spec = Unbounded(shape=(num_games, 1), device=device)

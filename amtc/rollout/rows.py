@@ -37,6 +37,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Composite, Unbounded
 
 from amtc.envs.raster import MAP_PIXELS
+from amtc.envs.worlds import WorldSpec, world_spec
 
 STUDENT_GROUP = "student"
 """The student's group: its views, its policy and its agent."""
@@ -47,24 +48,32 @@ def teacher_group(index: int) -> str:
     return f"teacher_{index}"
 
 
-VIEW_SHAPES = {"teacher": (7, 2), "student": (9, 3)}
-"""State size and map channels of each group's view."""
+def view_shapes(spec: WorldSpec | None = None) -> dict[str, tuple[int, int]]:
+    """State size and map channels of each group's view in ``spec``'s world (None: the default
+    world's): the teachers see the body's state and [body, obstacles], the student the state and
+    the goal and [body, obstacles, goal]."""
+    spec = world_spec() if spec is None else spec
+    return {"teacher": (spec.state_dim, 2), "student": (spec.state_dim + 2, 3)}
+
+
+VIEW_SHAPES = view_shapes()
+"""The default world's view shapes."""
 
 Views = dict[str, dict[str, np.ndarray]]
 
 
-def view_bytes(num_games: int) -> int:
+def view_bytes(num_games: int, spec: WorldSpec | None = None) -> int:
     """Bytes :func:`view_arrays` lays out for ``num_games`` games."""
     return sum(num_games * (4 * size + channels * MAP_PIXELS * MAP_PIXELS)
-               for size, channels in VIEW_SHAPES.values())
+               for size, channels in view_shapes(spec).values())
 
 
-def view_arrays(num_games: int, buffer=None) -> Views:
+def view_arrays(num_games: int, buffer=None, spec: WorldSpec | None = None) -> Views:
     """``{group: {"state": (n, S) float32, "occupancy": (n, C, 75, 75) uint8}}`` for both
     groups, laid out in ``buffer`` (e.g. shared memory) in a fixed order, or zeros if None."""
     views: Views = {}
     offset = 0
-    for group, (size, channels) in VIEW_SHAPES.items():
+    for group, (size, channels) in view_shapes(spec).items():
         shapes = {"state": ((num_games, size), np.float32),
                   "occupancy": ((num_games, channels, MAP_PIXELS, MAP_PIXELS), np.uint8)}
         views[group] = {}
@@ -93,7 +102,7 @@ def turn_row(turn, *, teacher_observed: bool, student_observed: bool) -> dict:
     }
 
 
-def row_spec(num_games: int, device) -> Composite:
+def row_spec(num_games: int, device, spec: WorldSpec | None = None) -> Composite:
     maps = lambda channels: Bounded(  # noqa: E731
         0, 1, shape=(num_games, channels, MAP_PIXELS, MAP_PIXELS), dtype=torch.uint8, device=device
     )
@@ -103,7 +112,7 @@ def row_spec(num_games: int, device) -> Composite:
     views = {
         group: Composite(state=Unbounded(shape=(num_games, size), device=device), occupancy=maps(channels),
                          shape=(num_games,))
-        for group, (size, channels) in VIEW_SHAPES.items()
+        for group, (size, channels) in view_shapes(spec).items()
     }
     return Composite(
         **views,

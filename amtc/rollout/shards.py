@@ -35,6 +35,7 @@ import numpy as np
 from amtc.envs import teacher_student_v0
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.rules import NO_CURRICULUM, STUDENT_PHASE, TEACHER_PHASE
+from amtc.envs.worlds import WorldSpec, world_spec
 from amtc.rollout.rows import Views, slice_views, turn_row, view_arrays, view_bytes
 
 STUDENT = teacher_student_v0.STUDENT
@@ -116,6 +117,11 @@ class GoalGame:
 
     def close(self) -> None:
         self.env.close()
+
+
+def game_world(game_kwargs: dict[str, Any]) -> WorldSpec:
+    """The spec of the world the games of ``game_kwargs`` play in."""
+    return world_spec(game_kwargs.get("world", "car"), game_kwargs.get("maze", "UMaze"))
 
 
 def no_curriculum_kwargs(game_kwargs: dict[str, Any]) -> tuple[int, dict[str, Any]]:
@@ -262,8 +268,9 @@ def _serve(connection: Connection, memory_fd: int) -> None:
         signal.signal(number, signal.SIG_IGN)
     try:
         count, curriculum, game_kwargs, num_games, start = connection.recv()
-        memory = mmap.mmap(memory_fd, view_bytes(num_games))
-        views = slice_views(view_arrays(num_games, memory), start, start + count)
+        spec = game_world(game_kwargs)
+        memory = mmap.mmap(memory_fd, view_bytes(num_games, spec))
+        views = slice_views(view_arrays(num_games, memory, spec), start, start + count)
         shard = GameShard(count, curriculum, game_kwargs, views)
     except Exception as error:  # noqa: BLE001 - handed to the parent, which raises it
         _send_error(connection, error)
