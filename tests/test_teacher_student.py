@@ -501,3 +501,40 @@ def test_last_after_the_end_and_a_negative_seed_are_clear_errors():
     with pytest.raises(RuntimeError, match="reset"):
         game.unwrapped.last()
     game.close()
+
+
+@pytest.mark.parametrize("noise", [0.1, 0.5])
+def test_start_noise_moves_the_students_start_within_its_distance_and_turn_from_the_game_seed(noise):
+    """An imperfect reset: the student starts within ``noise`` m of the teacher's start, turned by at
+    most ``noise`` rad, at rest; the same seed moves it the same way."""
+
+    def student_starts(seed):
+        game = teacher_student_v0.raw_env(teacher_steps=8, student_steps=2, layout="empty", start_noise=noise)
+        game.reset(seed=seed)
+        moved, teacher = [], game.observe("teacher_0")["state"].copy()
+        while game.agents:
+            agent = game.agent_selection
+            if game.terminations[agent]:
+                game.step(None)
+                continue
+            game.step(np.array([1.0, 0.3], np.float32))
+            if agent == "teacher_0" and game.agent_selection == "student_0":
+                moved.append((teacher, game.observe("student_0")["state"][:7].copy()))
+            elif agent == "student_0" and game.agent_selection == "teacher_0":
+                teacher = game.observe("teacher_0")["state"].copy()
+        game.close()
+        return moved
+
+    first, again = student_starts(3), student_starts(3)
+    assert len(first) == 4
+    for (teacher, student), (_, repeat) in zip(first, again):
+        assert np.array_equal(student, repeat)
+        assert 0 < np.hypot(*(student[:2] - teacher[:2])) <= noise + 1e-5
+        turn = (student[4] - teacher[4]) * np.pi
+        assert abs((turn + np.pi) % (2 * np.pi) - np.pi) <= noise + 1e-5
+        assert np.all(student[5:7] == 0)
+
+
+def test_a_negative_start_noise_is_refused():
+    with pytest.raises(ValueError, match="start_noise must be >= 0"):
+        teacher_student_v0.raw_env(start_noise=-0.1)

@@ -230,6 +230,19 @@ class PointMazeWorld:
         self.path = [self.position]
         self.steps = 0
 
+    def place(self, x: float, y: float, heading: float = 0.0) -> None:
+        """Put the ball at rest at (x, y), a free point (it has no heading)."""
+        self._check_alive()
+        if self.cell_of(x, y) is None:
+            raise ValueError(f"({x}, {y}) is not in a free cell of the {self.maze_name} maze")
+        qpos = self._point.data.qpos.copy()
+        qpos[:2] = (x, y)
+        self._point.set_state(qpos, np.zeros_like(self._point.init_qvel))
+        self.path = [self.position]
+
+    heading = 0.0
+    """The ball has no heading."""
+
     def step(self, action) -> np.ndarray:
         """Apply ``action`` for one step, as Gymnasium-Robotics' PointEnv does; returns the state."""
         self._check_alive()

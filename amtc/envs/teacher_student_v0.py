@@ -118,7 +118,7 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
                        student_failure_reward=0.0, teacher_success_reward=-5.0,
                        teacher_failure_reward=5.0, layout=None, goal_offset=None,
                        render_mode=None, observation_format="per_agent", maps=True,
-                       world="car", maze="UMaze")
+                       world="car", maze="UMaze", start_noise=0.0)
 ```
 
 - ``n_teachers``: number of teachers N (>= 1).
@@ -147,6 +147,11 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
   :class:`~amtc.envs.worlds.WorldSpec` gives the spaces (``game.world_spec``).
 - ``maze``: the maze of ``world="point_maze"``: ``"UMaze"`` (default), ``"Open"``, ``"Medium"`` or
   ``"Large"``.
+- ``start_noise``: 0 (default: the student starts exactly where the teacher did) or ``e`` > 0 m:
+  an imperfect reset, as a real robot's would be. After the restore, the student's start is moved
+  to a free point drawn uniformly within ``e`` m of the teacher's start, and (for a body with a
+  heading) turned by ``U(-e, e)`` rad, at rest, from the world's generator; the trial's goal and
+  the teacher's reward are unchanged.
 
 Invalid values raise ``ValueError`` naming the argument. ``env()`` wraps ``raw_env()`` in
 PettingZoo's ``OrderEnforcingWrapper`` only: the out-of-bounds wrappers would turn the clipping
@@ -187,6 +192,7 @@ bookkeeping) for an exact resume.
 * v0: ``maps`` added (``False``: no maps drawn); the default is unchanged.
 * v0: ``world`` and ``maze`` added (PointMaze); ``layout``'s default is now None, meaning
   ``"random"`` as before; the car's game is unchanged.
+* v0: ``start_noise`` added (imperfect resets); the default (0) is unchanged.
 """
 
 from __future__ import annotations
@@ -211,6 +217,8 @@ logger = logging.getLogger(__name__)
 STUDENT = "student_0"
 GOAL_WALL_MARGIN = 0.5
 """How far inside the walls a goal moved by ``goal_offset`` is kept (m)."""
+NOISE_TRIES = 100
+"""Draws of a moved start (``start_noise``) before the exact one is kept."""
 RENDER_MODES = ("rgb_array",)
 
 
@@ -288,6 +296,7 @@ class raw_env(AECEnv):
         maps: bool = True,
         world: str = "car",
         maze: str = "UMaze",
+        start_noise: float = 0.0,
     ):
         super().__init__()
         self.n_teachers = _positive_int("n_teachers", n_teachers)
@@ -307,6 +316,9 @@ class raw_env(AECEnv):
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
         self.world_spec = world_spec(world, maze)
         self.goal_offset = _goal_offset(goal_offset, min(self.world_spec.half_extent))
+        self.start_noise = _finite("start_noise", start_noise)
+        if self.start_noise < 0:
+            raise ValueError(f"start_noise must be >= 0 (m), got {start_noise!r}")
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -433,10 +445,25 @@ class raw_env(AECEnv):
         self._goal = (x, y)
         info = self._turn_info()
         self.world.restore(self._start)
+        if self.start_noise > 0:
+            self._move_start()
         self._phase = STUDENT_PHASE
         self._phase_step = 0
         self.agent_selection = STUDENT
         return info
+
+    def _move_start(self) -> None:
+        """An imperfect reset: the student's start moved to a free point drawn uniformly within
+        ``start_noise`` m of the teacher's, its heading turned by U(-start_noise, start_noise) rad;
+        the exact start when no such point is found in :data:`NOISE_TRIES` draws."""
+        rng, (x, y) = self.world.rng, self._start_position
+        for _ in range(NOISE_TRIES):
+            radius, angle = self.start_noise * math.sqrt(rng.uniform()), rng.uniform(-math.pi, math.pi)
+            moved = (x + radius * math.cos(angle), y + radius * math.sin(angle))
+            if self.world.clearance(*moved) >= self.world.spawn_margin:
+                turn = rng.uniform(-self.start_noise, self.start_noise)
+                self.world.place(moved[0], moved[1], self.world.heading + float(turn))
+                return
 
     def _student_moved(self) -> dict[str, Any]:
         """After a student's step: end the trial on success or when its steps run out."""

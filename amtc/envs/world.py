@@ -276,6 +276,20 @@ class CarWorld:
         self.path = [(x, y)]
         self.steps = 0
 
+    def place(self, x: float, y: float, heading: float) -> None:
+        """Put the car at rest at (x, y) heading ``heading`` (rad), on the current layout: a start
+        moved off the snapshot it was restored from (the game's ``start_noise``)."""
+        self._check_alive()
+        x, y, yaw = self._check_pose((x, y, heading), self.layout)
+        self.car.place(x, y, yaw)
+        self._refresh()
+        self.path = [(x, y)]
+
+    @property
+    def heading(self) -> float:
+        """The car's yaw (rad)."""
+        return self._pose[4]
+
     def _check_pose(self, pose: Sequence[float], layout: Layout) -> tuple[float, float, float]:
         try:
             x, y, yaw = (float(v) for v in pose)

@@ -42,12 +42,21 @@ class World(Protocol):
     """Steps since the last reset (restored with a snapshot)."""
     layout: Any
     """The world's obstacles as boxes (:class:`amtc.envs.layouts.Box`), for maps, pictures and goals."""
+    spawn_margin: float
+    """The clearance a start keeps from obstacles (m)."""
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         """A new start state: the body at rest at a free point (``options["pose"]`` fixes it)."""
 
     def step(self, action) -> np.ndarray:
         """Apply one action (a ``ValueError`` naming a bad one, before anything changes)."""
+
+    def place(self, x: float, y: float, heading: float) -> None:
+        """Put the body at rest at a free (x, y), heading ``heading`` (rad; ignored without one)."""
+
+    @property
+    def heading(self) -> float:
+        """The body's heading (rad; 0 for one without)."""
 
     def snapshot(self) -> Any:
         """The whole physical state, for :meth:`restore`."""

@@ -53,6 +53,8 @@ def game_kwargs(config: Config) -> dict:
         kwargs["goal_offset"] = tuple(game.goal_offset)
     if game.goal_distance is not None:
         kwargs["goal_distance"] = tuple(game.goal_distance)
+    if game.start_noise:
+        kwargs["start_noise"] = game.start_noise
     return kwargs
 
 

@@ -208,6 +208,8 @@ class GameConfig(_Section):
     """The world: car (PyBullet, the paper's) or point_maze (Gymnasium-Robotics' PointMaze, the maze extra)."""
     maze: str = "UMaze"
     """The maze of point_maze: UMaze, Open, Medium or Large."""
+    start_noise: float = 0.0
+    """Imperfect resets: the student's start moved up to this far (m) from the teacher's, turned up to this (rad)."""
 
     @property
     def goals_per_episode(self) -> int:
@@ -227,6 +229,8 @@ class GameConfig(_Section):
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
         self._choice("world", WORLDS)
+        self._require("start_noise", math.isfinite(self.start_noise) and self.start_noise >= 0,
+                      "a finite distance >= 0")
         self._choice("maze", tuple(MAZES))
         if self.world != "car" and self.layout != "random":
             raise ConfigError(f"game.layout ({self.layout}) is the car world's; the {self.world} world has none")

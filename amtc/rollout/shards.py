@@ -128,7 +128,7 @@ def no_curriculum_kwargs(game_kwargs: dict[str, Any]) -> tuple[int, dict[str, An
     """(goals per episode, ``GoalReachingEnv`` arguments) from the teacher-student game's arguments."""
     kwargs = dict(game_kwargs)
     n_trials = kwargs.pop("n_teachers", 1) * kwargs.pop("goals_per_teacher", 4)
-    for key in ("teacher_steps", "goal_offset", "teacher_success_reward", "teacher_failure_reward"):
+    for key in ("teacher_steps", "goal_offset", "teacher_success_reward", "teacher_failure_reward", "start_noise"):
         kwargs.pop(key, None)
     rename = {"student_steps": "max_steps", "student_success_reward": "success_reward",
               "student_failure_reward": "failure_reward"}
