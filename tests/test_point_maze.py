@@ -5,7 +5,7 @@ import pytest
 
 pytest.importorskip("gymnasium_robotics")
 
-from amtc.envs.point_maze import MAZES, PointMazeWorld  # noqa: E402
+from amtc.envs.point_maze import MAZES, PointMazeWorld
 
 
 @pytest.fixture

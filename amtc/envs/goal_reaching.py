@@ -59,8 +59,8 @@ episode raises ``RuntimeError``: call ``reset()`` first.
 
 ## Arguments
 ``layout`` (None: "random"; the car's only), ``max_steps`` (375), ``success_radius`` (1.0),
-``success_reward`` (5.0), ``failure_reward`` (0.0), ``goal_margin`` (None: 1.0 for the car, 0.25 m
-for the maze), ``spawn_margin`` (None: 1.0 for the car, the clearance a start, drawn or given as
+``success_reward`` (5.0), ``failure_reward`` (0.0), ``goal_margin`` (None: 1.0 for the car, the world's spawn margin
+else), ``spawn_margin`` (None: 1.0 for the car, the clearance a start, drawn or given as
 ``pose``, keeps from walls and boxes, at least 0.5; 0.25 m inside its cell for the maze),
 ``world`` ("car" or "point_maze"), ``maze`` ("UMaze", "Open", "Medium" or "Large"), ``render_mode`` (None or
 "rgb_array"), ``observation_format`` ("student" or "goal_dict"), ``maps`` (True; False leaves
@@ -90,7 +90,7 @@ from gymnasium import spaces
 from amtc.envs.observations import CAR_SPEC
 from amtc.envs.rules import distance_to_goal, reached
 from amtc.envs.world import check_seed
-from amtc.envs.worlds import WORLDS, WorldSpec, make_world
+from amtc.envs.worlds import WorldSpec, make_world, world_names
 
 STUDENT = "student"
 GOAL_DICT = "goal_dict"
@@ -138,18 +138,20 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"success_radius must be positive, got {success_radius!r}")
         if not all(math.isfinite(v) for v in (success_reward, failure_reward)):
             raise ValueError("success_reward and failure_reward must be finite")
-        if world not in WORLDS:
-            raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        if world not in world_names():
+            raise ValueError(f"world must be one of {world_names()}, got {world!r}")
         if world != "car" and layout is not None:
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
-        goal_margin = (1.0 if world == "car" else 0.25) if goal_margin is None else goal_margin
+
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
         self.goal_distance = _goal_distance(goal_distance, float(success_radius))
         self.world, self.world_spec = make_world(world, layout="random" if layout is None else layout, maze=maze,
-                                           spawn_margin=spawn_margin, maps=maps)
+                                                 spawn_margin=spawn_margin, maps=maps)
+        if goal_margin is None:
+            goal_margin = 1.0 if world == "car" else self.world.spawn_margin
         if not 0 < goal_margin < min(self.world_spec.half_extent):
             self.world.close()
             raise ValueError(f"goal_margin must be in (0, {min(self.world_spec.half_extent)}), got {goal_margin!r}")

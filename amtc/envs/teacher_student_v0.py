@@ -210,7 +210,7 @@ from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE, reached
 from amtc.envs.shared_observations import PER_AGENT, SHARED_FLAT, SharedObservations, check_observation_format
 from amtc.envs.world import resolve_layout
-from amtc.envs.worlds import WORLDS, make_world, world_spec
+from amtc.envs.worlds import make_world, world_names, world_spec
 
 logger = logging.getLogger(__name__)
 
@@ -310,8 +310,8 @@ class raw_env(AECEnv):
         self.student_failure_reward = _finite("student_failure_reward", student_failure_reward)
         self.teacher_success_reward = _finite("teacher_success_reward", teacher_success_reward)
         self.teacher_failure_reward = _finite("teacher_failure_reward", teacher_failure_reward)
-        if world not in WORLDS:
-            raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+        if world not in world_names():
+            raise ValueError(f"world must be one of {world_names()}, got {world!r}")
         if world != "car" and layout is not None:
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
         self.world_spec = world_spec(world, maze)

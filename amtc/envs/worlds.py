@@ -15,7 +15,7 @@ that a world of one's own plugs in beside the two here (``docs/world.md`` says h
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -24,7 +24,7 @@ from gymnasium import spaces
 
 from amtc.envs.raster import MAP_PIXELS
 
-WORLDS = ("car", "point_maze")
+BUILT_IN = ("car", "point_maze")
 
 
 class World(Protocol):
@@ -79,6 +79,9 @@ class World(Protocol):
 
     def clearance(self, x: float, y: float) -> float:
         """Distance from a point to the nearest obstacle (at most 0 inside one or outside the world)."""
+
+    def touching(self) -> bool:
+        """Whether the body touches an obstacle after the last step (evaluation's collision records)."""
 
     def draw_goal(self, rng: np.random.Generator, start: Sequence[float], margin: float, low: float,
                   high: float | None) -> tuple[float, float] | None:
@@ -160,8 +163,36 @@ class WorldSpec:
         return min(max(x, -limit_x), limit_x), min(max(y, -limit_y), limit_y)
 
 
+WorldFactory = Callable[..., World]
+"""Builds a world: called with ``maps`` (bool), ``seed`` (int or None) and ``spawn_margin`` (m, or
+None for the world's own default)."""
+
+_REGISTERED: dict[str, tuple[WorldFactory, WorldSpec]] = {}
+
+
+def register_world(name: str, make: WorldFactory, spec: WorldSpec) -> None:
+    """Make a world of one's own playable by name: ``teacher_student_v0.env(world=name)``,
+    ``GoalReaching-v0`` and ``game.world: name`` (in the process that registered it)."""
+    if not isinstance(name, str) or not name or name in BUILT_IN:
+        raise ValueError(f"a world's name must be a new non-empty string (not {', '.join(BUILT_IN)}), got {name!r}")
+    if not isinstance(spec, WorldSpec):
+        raise ValueError(f"spec must be a WorldSpec, got {type(spec).__name__}")
+    _REGISTERED[name] = (make, spec)
+
+
+def world_names() -> tuple[str, ...]:
+    """The worlds that can be played: the built-in ones and those registered."""
+    return (*BUILT_IN, *_REGISTERED)
+
+
+def _check_name(world: str) -> None:
+    if world not in world_names():
+        raise ValueError(f"world must be one of {world_names()}, got {world!r}")
+
+
 def world_spec(world: str = "car", maze: str = "UMaze") -> WorldSpec:
     """The spec of a world by name (``maze`` for ``point_maze``)."""
+    _check_name(world)
     if world == "car":
         from amtc.envs.observations import CAR_SPEC
 
@@ -170,13 +201,15 @@ def world_spec(world: str = "car", maze: str = "UMaze") -> WorldSpec:
         from amtc.envs.point_maze import point_maze_spec
 
         return point_maze_spec(maze)
-    raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+    return _REGISTERED[world][1]
 
 
 def make_world(world: str = "car", *, layout: Any = "random", maze: str = "UMaze", spawn_margin: float | None = None,
                maps: bool = True, seed: int | None = None) -> tuple[World, WorldSpec]:
     """A world by name and its spec: ``car`` takes ``layout`` and ``spawn_margin`` (1 m),
-    ``point_maze`` takes ``maze`` and ``spawn_margin`` (a quarter cell)."""
+    ``point_maze`` takes ``maze`` and ``spawn_margin`` (a quarter cell), a registered world
+    ``spawn_margin``."""
+    _check_name(world)
     if world == "car":
         from amtc.envs.observations import CAR_SPEC
         from amtc.envs.world import CarWorld
@@ -188,4 +221,93 @@ def make_world(world: str = "car", *, layout: Any = "random", maze: str = "UMaze
 
         margin = 0.25 if spawn_margin is None else spawn_margin
         return PointMazeWorld(maze, seed=seed, maps=maps, spawn_margin=margin), point_maze_spec(maze)
-    raise ValueError(f"world must be one of {WORLDS}, got {world!r}")
+    make, spec = _REGISTERED[world]
+    return make(maps=maps, seed=seed, spawn_margin=spawn_margin), spec
+
+
+class PlanarWorld:
+    """A base for a world of one's own: all but the physics, for a body in a rectangle of
+    ``spec.half_extent`` with the boxes of ``layout`` (none by default).
+
+    A subclass implements ``place(x, y, heading)`` (the body at rest there, ``path`` restarted),
+    ``step(action)``, ``snapshot()`` / ``restore(snapshot)``, ``position`` and ``state()``; it
+    overrides ``reachable(start, goal)`` when obstacles can cut a goal off (every free goal is
+    reachable here). The rest is here: seeded resets at free points, free points and clearance,
+    goal drawing, maps and pictures (the car's raster), ``state_dict`` from ``snapshot``.
+    """
+
+    layout: tuple = ()
+    heading = 0.0
+    BODY_RADIUS = 0.1
+    """How large the body is drawn on the maps and pictures (m)."""
+
+    def __init__(self, spec: WorldSpec, maps: bool = True, seed: int | None = None, spawn_margin: float | None = None):
+        self.spec, self.maps = spec, maps
+        self.spawn_margin = 0.3 if spawn_margin is None else float(spawn_margin)
+        self.rng = np.random.default_rng(seed)
+        self.steps = 0
+        self.reset()
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        pose = (options or {}).get("pose")
+        x, y = self.sample_free_point(self.spawn_margin) if pose is None else (float(pose[0]), float(pose[1]))
+        self.place(x, y, 0.0 if pose is None or len(pose) < 3 else float(pose[2]))
+        self.steps = 0
+
+    def clearance(self, x: float, y: float) -> float:
+        walls = min(self.spec.half_extent[0] - abs(x), self.spec.half_extent[1] - abs(y))
+        return min([walls, *(box.distance(x, y) for box in self.layout)])
+
+    def sample_free_point(self, margin: float, rng: np.random.Generator | None = None) -> tuple[float, float]:
+        rng = self.rng if rng is None else rng
+        for _ in range(10_000):
+            x, y = (float(rng.uniform(-h + margin, h - margin)) for h in self.spec.half_extent)
+            if self.clearance(x, y) >= margin:
+                return x, y
+        raise ValueError(f"no free point {margin} m clear of the walls and boxes was found")
+
+    def reachable(self, start: Sequence[float], goal: Sequence[float]) -> bool:
+        return True
+
+    def touching(self) -> bool:
+        """Whether the body touches an edge or a box: within its drawn radius of one."""
+        return self.clearance(*self.position) <= self.BODY_RADIUS
+
+    def draw_goal(self, rng, start, margin, low, high):
+        goal = self.sample_free_point(margin, rng)
+        distance = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+        ok = low <= distance and (high is None or distance <= high) and self.reachable(start, goal)
+        return goal if ok else None
+
+    def occupancy(self, goal=None, goal_radius: float = 1.0) -> np.ndarray:
+        from amtc.envs import raster
+
+        grid = np.zeros((2 if goal is None else 3, MAP_PIXELS, MAP_PIXELS), np.uint8)
+        if self.maps:
+            raster.draw_disc(grid[0], *self.position, self.BODY_RADIUS)
+            grid[1] = raster.obstacle_map(self.layout)
+            if goal is not None:
+                raster.draw_disc(grid[2], float(goal[0]), float(goal[1]), goal_radius)
+        return grid
+
+    def render(self, goal=None, paths=None, goal_radius: float = 1.0, start=None) -> np.ndarray:
+        from amtc.envs.rendering import STUDENT_PATH, draw_top_down
+
+        extent = max(self.spec.half_extent)
+        return draw_top_down(self.layout, goal=goal, goal_radius=goal_radius,
+                             start=self.path[0] if start is None else start,
+                             paths=[(self.path, STUDENT_PATH)] if paths is None else paths,
+                             extent=extent, floor=extent, ball=(*self.position, self.BODY_RADIUS))
+
+    def state_dict(self, snapshots: Sequence[Any] = ()) -> dict:
+        return {"now": self.snapshot(), "rng": self.rng.bit_generator.state, "snapshots": list(snapshots)}
+
+    def load_state_dict(self, state: dict) -> list:
+        self.restore(state["now"])
+        self.rng.bit_generator.state = state["rng"]
+        return list(state["snapshots"])
+
+    def close(self) -> None:
+        """Nothing to free unless the simulator holds something."""

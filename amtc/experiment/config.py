@@ -53,7 +53,7 @@ import yaml
 
 from amtc.envs.point_maze import MAZES
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
-from amtc.envs.worlds import WORLDS
+from amtc.envs.worlds import world_names, world_spec
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -228,7 +228,7 @@ class GameConfig(_Section):
         self._choice("layout", LAYOUTS)
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
-        self._choice("world", WORLDS)
+        self._choice("world", world_names())
         self._require("start_noise", math.isfinite(self.start_noise) and self.start_noise >= 0,
                       "a finite distance >= 0")
         self._choice("maze", tuple(MAZES))
@@ -575,6 +575,7 @@ class Config(_Section):
             if racetrack:
                 raise ConfigError(f"eval.{racetrack[0]} must be 0 when game.world is {self.game.world}: the "
                                   f"racetrack is the car world's held-out layout")
+        if world_spec(self.game.world, self.game.maze).heading is None:
             if self.network.car_frame or self.network.goal_bearing or self.network.egocentric:
                 raise ConfigError(f"network.car_frame, goal_bearing and egocentric must be false when game.world is "
                                   f"{self.game.world}: its body has no heading, so no frame of its own")

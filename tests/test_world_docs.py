@@ -1,0 +1,69 @@
+"""docs/world.md's world of one's own, run as the page writes it: a third world through the game,
+the student alone and the trainer's pieces."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pettingzoo.test import api_test
+
+from amtc.envs import worlds
+
+PAGE = Path(__file__).resolve().parent.parent / "docs" / "world.md"
+
+
+@pytest.fixture(scope="module")
+def example():
+    blocks = re.findall(r"```python\n(.*?)```", PAGE.read_text(), flags=re.S)
+    code = next(block for block in blocks if "register_world(" in block)
+    assert len(code.strip().splitlines()) < 60, "the page promises an example under 60 lines"
+    namespace: dict = {}
+    exec(compile(code, str(PAGE), "exec"), namespace)
+    yield namespace
+    worlds._REGISTERED.pop("floor", None)
+
+
+def test_the_documented_world_passes_pettingzoo_s_api_test_and_replays_from_a_seed(example):
+    game = example["game"]
+    api_test(game, num_cycles=300)
+    assert game.observation_space("student_0")["state"].shape == (6,)
+
+    def play(seed):
+        game.reset(seed=seed)
+        rng, seen = np.random.default_rng(1), []
+        for _ in game.agent_iter(max_iter=150):
+            observation, reward, terminated, truncated, _ = game.last()
+            seen.append((observation["state"].copy(), reward))
+            game.step(None if terminated or truncated else rng.uniform(-1, 1, 2).astype(np.float32))
+        return seen
+
+    assert all(np.array_equal(a, b) and r == s for (a, r), (b, s) in zip(play(2), play(2)))
+
+
+def test_the_documented_world_restores_exactly_and_serves_the_student_alone(example):
+    from amtc.envs.goal_reaching import GoalReachingEnv
+
+    world = example["Floor"](seed=0)
+    start = world.snapshot()
+    actions = np.random.default_rng(0).uniform(-1, 1, (40, 2))
+    first = [world.step(a).copy() for a in actions]
+    world.restore(start)
+    assert all(np.array_equal(a, world.step(b)) for a, b in zip(first, actions))
+    env = GoalReachingEnv(world="floor", max_steps=30, success_radius=0.3, goal_distance=(1.0, 3.0))
+    check_env(env, skip_render_check=True)
+    observation, _ = env.reset(seed=3)
+    assert 1.0 <= np.hypot(*(observation["state"][4:] - observation["state"][:2])) <= 3.0
+    env.close()
+
+
+def test_a_run_trains_in_the_documented_world(example, tmp_path):
+    from amtc.experiment.config import load_config
+    from amtc.experiment.train import train
+
+    config = load_config("smoke", ["game.world=floor", "game.success_radius=0.3", "network.car_frame=false",
+                                   "eval.racetrack_goals=0", "eval.test_racetrack_goals=0", "eval.hard_goals=0",
+                                   "episodes=2"])
+    out, finished = train(config, tmp_path / "floor")
+    assert finished and (out / "metrics.csv").read_text().count("\n") >= 2
