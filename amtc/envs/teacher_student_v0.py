@@ -141,7 +141,9 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
 - ``maps``: ``True`` (default) draws the top-down maps; ``False`` leaves every ``occupancy`` all
   zeros (still in the space), for learners that read the state alone: the trainer's runs whose
   networks do not read the map (``network.map_view: none``) step faster this way.
-- ``world``: ``"car"`` (default) or ``"point_maze"``: a ball in one of Gymnasium-Robotics' mazes
+- ``world``: ``"car"`` (default), a name registered with :func:`amtc.envs.worlds.register_world`
+  (bringing one's own world: ``docs/world.md``, a complete example in 48 lines), or
+  ``"point_maze"``: a ball in one of Gymnasium-Robotics' mazes
   (the ``maze`` extra), action a force in ``[-1, 1]^2``, state ``[x, y, vx, vy]`` (4,) for the
   teachers and (6,) with the goal for the student, maps of the maze's walls; its
   :class:`~amtc.envs.worlds.WorldSpec` gives the spaces (``game.world_spec``).

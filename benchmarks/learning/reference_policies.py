@@ -8,6 +8,12 @@
   bearing. The best of the :data:`TURN_GRID` controllers on the default's held-out goals
   (``--grid`` prints them all), so it is tuned on the very goals it is scored on.
 
+In PointMaze (``game.world: point_maze``, the ``maze`` preset) the ball has no heading, so:
+
+- ``still``: no force: succeeds only on goals within the success radius (none of the held-out ones);
+- ``pursuit``: a force straight at the goal, ``2 (goal - position) - 0.5 velocity`` clipped to the
+  box: the straight-line controller, which the maze's walls stop short of every goal round a corner.
+
 All run through :func:`amtc.experiment.builders.evaluate` on the preset's evaluation sets, exactly as a
 trained student is evaluated. Run:
 ``python -m benchmarks.learning.reference_policies [--config PRESET] [--grid] [key=value ...]`` (the
@@ -67,10 +73,30 @@ POLICIES = {"straight": ReferencePolicy(0.5, 0.0), "pursuit": ReferencePolicy(0.
             "turn-then-pursue": turn_then_pursue(75, 0.4, 1.0)}
 
 
+class BallPursuit(torch.nn.Module):
+    """For a body without a heading, state [x, y, vx, vy, gx, gy]: the force ``gain`` x the way to
+    the goal minus ``damping`` x the velocity, clipped to [-1, 1]."""
+
+    def __init__(self, gain: float, damping: float):
+        super().__init__()
+        self.gain, self.damping = gain, damping
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        state = tensordict["state"]
+        force = self.gain * (state[..., 4:6] - state[..., 0:2]) - self.damping * state[..., 2:4]
+        return tensordict.set("action", force.clamp(-1.0, 1.0))
+
+
+MAZE_POLICIES = {"still": BallPursuit(0.0, 0.0), "pursuit": BallPursuit(2.0, 0.5)}
+
+
 def measure(preset: str | None = None, overrides: list[str] = (),
             policies: dict[str, torch.nn.Module] = POLICIES) -> dict[str, dict[str, float]]:
-    """Success rate of each reference policy on each of the preset's evaluation sets."""
+    """Success rate of each reference policy on each of the preset's evaluation sets (the maze's
+    policies for a PointMaze preset, when ``policies`` is left as it is)."""
     config = load_config(preset, overrides)
+    if policies is POLICIES and config.game.world == "point_maze":
+        policies = MAZE_POLICIES
     eval_sets = make_eval_sets(config)
     results = {}
     for name, policy in policies.items():
