@@ -3,7 +3,7 @@
 Importing the package registers ``amtc/GoalReaching-v0`` with Gymnasium. The layers, each
 importing only those above it in this list:
 
-- :mod:`amtc.envs`: the car world and the two envs (no torch);
+- :mod:`amtc.envs`: the worlds (the car, PointMaze, one's own) and the two envs (no torch);
 - :mod:`amtc.rollout`: the games as a batched TorchRL env, and the collection policy;
 - :mod:`amtc.learning`: networks, TD3, the BC loss, trials and replay;
 - :mod:`amtc.experiment`: config and presets, builders, the training loop, evaluation, the run
