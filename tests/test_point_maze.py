@@ -5,6 +5,8 @@ import pytest
 
 pytest.importorskip("gymnasium_robotics")
 
+from game_replay import play, same_play
+
 from amtc.envs.point_maze import MAZES, PointMazeWorld
 
 
@@ -107,17 +109,7 @@ def test_the_game_passes_pettingzoo_s_api_test_in_the_maze_and_replays_from_a_se
     assert game.observation_space("teacher_0")["state"].shape == (4,)
     assert game.observation_space("student_0")["state"].shape == (6,)
 
-    def play(seed):
-        game.reset(seed=seed)
-        rng, seen = np.random.default_rng(0), []
-        for agent in game.agent_iter(max_iter=200):
-            observation, reward, terminated, truncated, _ = game.last()
-            seen.append((agent, observation["state"].copy(), reward))
-            game.step(None if terminated or truncated else rng.uniform(-1, 1, 2).astype(np.float32))
-        return seen
-
-    first, second = play(4), play(4)
-    assert all(a == b and np.array_equal(x, y) and r == s for (a, x, r), (b, y, s) in zip(first, second))
+    assert same_play(play(game, 4), play(game, 4))
     game.close()
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from game_replay import play, same_play
 from gymnasium.utils.env_checker import check_env
 from pettingzoo.test import api_test
 
@@ -30,16 +31,7 @@ def test_the_documented_world_passes_pettingzoo_s_api_test_and_replays_from_a_se
     api_test(game, num_cycles=300)
     assert game.observation_space("student_0")["state"].shape == (6,)
 
-    def play(seed):
-        game.reset(seed=seed)
-        rng, seen = np.random.default_rng(1), []
-        for _ in game.agent_iter(max_iter=150):
-            observation, reward, terminated, truncated, _ = game.last()
-            seen.append((observation["state"].copy(), reward))
-            game.step(None if terminated or truncated else rng.uniform(-1, 1, 2).astype(np.float32))
-        return seen
-
-    assert all(np.array_equal(a, b) and r == s for (a, r), (b, s) in zip(play(2), play(2)))
+    assert same_play(play(game, 2, turns=150), play(game, 2, turns=150))
 
 
 def test_the_documented_world_restores_exactly_and_serves_the_student_alone(example):

@@ -41,6 +41,7 @@ import numpy as np
 from amtc.envs.rules import NO_CURRICULUM, RANDOM_TEACHERS
 from amtc.experiment.config import Config, read_config
 from amtc.experiment.run_dir import CONFIG_FILE
+from benchmarks.study.figures import print_written
 from benchmarks.study.spread import WINDOW, window_curve
 from benchmarks.study.trials_file import read_trials
 
@@ -194,13 +195,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.bin is not None and args.bin < 1:
         parser.error(f"--bin must be at least 1, got {args.bin}")
-    try:
-        written = plot_teachers(args.run_dir, args.out, args.bin)
-    except (FileNotFoundError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print("\n".join(map(str, written)))
-    return 0
+    return print_written(lambda: plot_teachers(args.run_dir, args.out, args.bin), (FileNotFoundError, ValueError))
 
 
 if __name__ == "__main__":

@@ -35,6 +35,7 @@ import numpy as np
 
 from amtc.experiment.files import atomic_write_bytes
 from benchmarks.study.conditions import DEFAULT_BASE, base_conditions, study_results
+from benchmarks.study.figures import print_written
 from benchmarks.study.runs import REPO
 from benchmarks.study.trials_file import read_trials
 
@@ -145,13 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     folder = Path(args.folder) if args.folder else REPO / study_results(args.base)
     conditions = args.conditions or [name for name in base_conditions(args.base) if name in ("1x4", "2x2", "4x1")]
-    try:
-        written = write_spread(folder, conditions, Path(args.out) if args.out else folder)
-    except (FileNotFoundError, ValueError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    print("\n".join(map(str, written)))
-    return 0
+    return print_written(lambda: write_spread(folder, conditions, Path(args.out) if args.out else folder),
+                         (FileNotFoundError, ValueError))
 
 
 if __name__ == "__main__":
