@@ -41,6 +41,7 @@ import pybullet as p
 from amtc.envs import layouts, raster
 from amtc.envs.car import Car, check_action, load_data_path
 from amtc.envs.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
+from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 
 GRAVITY = -10.0
@@ -123,7 +124,7 @@ class CarWorld:
         p.setGravity(0, 0, GRAVITY, physicsClientId=self.client)
         p.setTimeStep(TIME_STEP, physicsClientId=self.client)
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1, physicsClientId=self.client)
-        p.loadURDF("plane.urdf", physicsClientId=self.client)
+        self._plane = p.loadURDF("plane.urdf", physicsClientId=self.client)
         self._shapes: dict[tuple[float, float, float], tuple[int, int]] = {}
         self._build_walls()
         self._boxes: dict[tuple[float, float], list[int]] = {}
@@ -274,6 +275,20 @@ class CarWorld:
         self._refresh()
         self.path = [(x, y)]
         self.steps = 0
+
+    def place(self, x: float, y: float, heading: float) -> None:
+        """Put the car at rest at (x, y) heading ``heading`` (rad), on the current layout: a start
+        moved off the snapshot it was restored from (the game's ``start_noise``)."""
+        self._check_alive()
+        x, y, yaw = self._check_pose((x, y, heading), self.layout)
+        self.car.place(x, y, yaw)
+        self._refresh()
+        self.path = [(x, y)]
+
+    @property
+    def heading(self) -> float:
+        """The car's yaw (rad)."""
+        return self._pose[4]
 
     def _check_pose(self, pose: Sequence[float], layout: Layout) -> tuple[float, float, float]:
         try:
@@ -459,6 +474,12 @@ class CarWorld:
             self._goal_key = key
         return self._goal_channel
 
+    def touching(self) -> bool:
+        """Whether the car touches a wall or a box after the last step (PyBullet's contact points of
+        that step): a collision, for evaluation's records; nothing in the game reads it."""
+        contacts = p.getContactPoints(bodyA=self.car.body, physicsClientId=self.client)
+        return any(contact[2] != self._plane for contact in contacts)
+
     def clearance(self, x: float, y: float) -> float:
         """Distance from a point to the nearest wall or box of the current layout."""
         return layouts.clearance(self.layout, x, y)
@@ -467,19 +488,27 @@ class CarWorld:
         """A point of the current layout's free space, ``margin`` clear, from the world's rng."""
         return layouts.sample_free_point(self.layout, self.rng, margin)
 
+    def draw_goal(self, rng: np.random.Generator, start: Sequence[float], margin: float, low: float,
+                  high: float | None) -> tuple[float, float] | None:
+        """One try at a free goal ``low`` to ``high`` m from ``start`` and reachable from it, on the
+        current layout (:func:`amtc.envs.reachability.draw_reachable_goal`); None when it fails."""
+        return draw_reachable_goal(self.layout, rng, start, margin, low, high)
+
     def render(
         self,
         goal: tuple[float, float] | None = None,
         paths: Sequence[tuple[Sequence[tuple[float, float]], tuple[int, int, int]]] | None = None,
         goal_radius: float = 1.0,
+        start: tuple[float, float] | None = None,
     ) -> np.ndarray:
-        """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far."""
+        """An RGB top-down picture (480, 480, 3): boxes, the car, the goal and the path so far
+        (``start``: where the start is marked, the path's first point unless given)."""
         x, y, _, _, yaw, _, _ = self._pose
         if paths is None:
             paths = [(self.path, STUDENT_PATH)]
         return draw_top_down(
             self.layout, car_pose=(x, y, yaw), goal=goal, goal_radius=goal_radius,
-            start=self.path[0], paths=paths,
+            start=self.path[0] if start is None else start, paths=paths,
         )
 
     # Lifetime --------------------------------------------------------------------------------

@@ -51,7 +51,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import yaml
 
+from amtc.envs.point_maze import MAZES
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
+from amtc.envs.worlds import world_names, world_spec
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -202,6 +204,12 @@ class GameConfig(_Section):
     """teachers (the method), random (random teachers that never learn) or none (the student alone)."""
     goal_distance: tuple[float, ...] | None = None
     """null, or [low, high] (m), with curriculum none only: the student's random goals that far away and reachable."""
+    world: str = "car"
+    """The world: car (PyBullet, the paper's) or point_maze (Gymnasium-Robotics' PointMaze, the maze extra)."""
+    maze: str = "UMaze"
+    """The maze of point_maze: UMaze, Open, Medium or Large."""
+    start_noise: float = 0.0
+    """Imperfect resets: the student's start moved up to this far (m) from the teacher's, turned up to this (rad)."""
 
     @property
     def goals_per_episode(self) -> int:
@@ -220,6 +228,12 @@ class GameConfig(_Section):
         self._choice("layout", LAYOUTS)
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
+        self._choice("world", world_names())
+        self._require("start_noise", math.isfinite(self.start_noise) and self.start_noise >= 0,
+                      "a finite distance >= 0")
+        self._choice("maze", tuple(MAZES))
+        if self.world != "car" and self.layout != "random":
+            raise ConfigError(f"game.layout ({self.layout}) is the car world's; the {self.world} world has none")
         if self.goal_offset is not None:
             low, high = self._pair("goal_offset")
             self._require("goal_offset", low <= high, "[low, high] with low <= high")
@@ -454,13 +468,33 @@ class EvalConfig(_Section):
     """Test goals on the racetrack, drawn from test_seed + 1 (0: none)."""
     test_seed: int = 67890
     """Seed of the test goals (more than 1 away from seed, so no set repeats another's draws)."""
+    hard_goals: int = 0
+    """Goals of a harder set, evaluated once when the run ends (0: none): drawn like the held-out
+    ones from hard_seed, but hard_min_distance to hard_max_distance away, hard_max_steps steps each."""
+    hard_seed: int = 13579
+    """Seed of the harder set (other than seed, seed + 1, test_seed and test_seed + 1)."""
+    hard_min_distance: float = 5.0
+    """The nearest a goal of the harder set lies from its start (m)."""
+    hard_max_distance: float = 8.0
+    """The farthest a goal of the harder set lies from its start (m)."""
+    hard_max_steps: int = 150
+    """Steps the student gets per attempt of the harder set."""
 
     def _validate(self) -> None:
         self._positive("every_episodes", "max_steps")
         if self.max_goal_distance is not None:
             self._require("max_goal_distance", math.isfinite(self.max_goal_distance) and self.max_goal_distance > 2.0,
                           "null or a finite distance above 2.0 m (held-out goals are at least 2 m away)")
-        self._non_negative("train_goals", "racetrack_goals", "seed", "test_goals", "test_racetrack_goals", "test_seed")
+        self._non_negative("train_goals", "racetrack_goals", "seed", "test_goals", "test_racetrack_goals", "test_seed",
+                           "hard_goals", "hard_seed")
+        self._positive("hard_max_steps")
+        self._require("hard_min_distance", math.isfinite(self.hard_min_distance) and self.hard_min_distance >= 2.0,
+                      "a finite distance of at least 2.0 m")
+        self._require("hard_max_distance", math.isfinite(self.hard_max_distance)
+                      and self.hard_max_distance > self.hard_min_distance, "finite and above hard_min_distance")
+        if self.hard_goals and self.hard_seed in {self.seed, self.seed + 1, self.test_seed, self.test_seed + 1}:
+            raise ConfigError(f"eval.hard_seed ({self.hard_seed}) must differ from the seeds of the held-out and "
+                              f"test sets (eval.seed, eval.seed + 1, eval.test_seed, eval.test_seed + 1)")
         if (self.test_goals or self.test_racetrack_goals) and abs(self.test_seed - self.seed) <= 1:
             raise ConfigError(
                 f"eval.test_seed ({self.test_seed}) must differ from eval.seed ({self.seed}) by more than 1: "
@@ -536,6 +570,15 @@ class Config(_Section):
                 f"{self.game.student_failure_reward}): the student's hindsight copies earn it on every "
                 f"step, so undiscounted returns have no bound to clip to"
             )
+        if self.game.world != "car":
+            racetrack = [key for key in ("racetrack_goals", "test_racetrack_goals") if getattr(self.eval, key)]
+            if racetrack:
+                raise ConfigError(f"eval.{racetrack[0]} must be 0 when game.world is {self.game.world}: the "
+                                  f"racetrack is the car world's held-out layout")
+        if world_spec(self.game.world, self.game.maze).heading is None:
+            if self.network.car_frame or self.network.goal_bearing or self.network.egocentric:
+                raise ConfigError(f"network.car_frame, goal_bearing and egocentric must be false when game.world is "
+                                  f"{self.game.world}: its body has no heading, so no frame of its own")
         if self.game.curriculum == NO_CURRICULUM and self.her.traces:
             raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:
