@@ -119,5 +119,6 @@ def test_part_b_runs_its_five_conditions_in_the_random_layout_and_says_how(tmp_p
     assert study_command() == "python -m benchmarks.study.sweep --out runs/study/arena --jobs 2"
     assert main(["--out", str(tmp_path / "s"), "--base", "cpu-random", "--dry-run"]) == 0
     listed = capsys.readouterr().out
-    assert all(f"{name} seed 4" in listed for name in base_conditions("cpu-random"))
-    assert "no-her" not in listed and "random-teacher" not in listed
+    assert "--config cpu-random" in listed
+    assert all(f"/{name}/seed4 " in listed for name in base_conditions("cpu-random"))
+    assert "/no-her/" not in listed and "/random-teacher/" not in listed
