@@ -386,7 +386,9 @@ def test_cpu_random_is_the_default_run_in_the_random_layout_reading_a_map_window
         game=dataclasses.replace(config.game, layout=default.game.layout),
         network=dataclasses.replace(config.network, map_view=default.network.map_view, egocentric=True),
         td3=dataclasses.replace(config.td3, clip_targets=True, student_n_step=10),
+        eval=dataclasses.replace(config.eval, hard_goals=0),
     ) == default
+    assert config.eval.hard_goals == 50 and default.eval.hard_goals == 0
 
 
 def test_clipped_targets_without_discount_need_a_zero_failure_reward():

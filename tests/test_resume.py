@@ -20,7 +20,7 @@ from amtc.experiment.checkpoint import load_checkpoint
 from amtc.experiment.cli import train_main as main
 from amtc.experiment.config import load_config
 from amtc.experiment.files import atomic_torch_save_checksummed
-from amtc.experiment.run_dir import TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
+from amtc.experiment.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
 from amtc.experiment.train import train
 
 REPO = Path(__file__).resolve().parent.parent
@@ -283,7 +283,12 @@ def test_lost_metrics_rows_are_written_back_from_the_checkpoint(budget_run, shor
     assert main(["--resume", str(extended), "episodes=2"]) == 0
     assert "lacked the rows of episode(s) 1: written back" in capsys.readouterr().err
     table = rows(extended)
-    assert len(table) >= 2 and table == uninterrupted[: len(table)]
+    assert all(table[-1][column] != "" for column in HARD_COLUMNS)  # the extended run's end: the harder set
+
+    def without_hard(part):
+        return [{k: v for k, v in row.items() if k not in HARD_COLUMNS} for row in part]
+
+    assert len(table) >= 2 and without_hard(table) == without_hard(uninterrupted[: len(table)])
 
 
 @pytest.mark.parametrize("content", [b"\x89PNG\r\n\x1a\n\x00\xff\xfe", b"episode,env_steps\n1,2\n3,4,5\n"])

@@ -318,3 +318,9 @@ def test_touching_is_true_only_once_the_car_drives_into_a_box():
         world.step(np.array([1.0, 0.0], np.float32))
         assert not world.touching()
     world.close()
+
+
+def test_the_worlds_interface_draws_maps_of_the_rasters_size():
+    from amtc.envs import worlds
+
+    assert worlds.MAP_PIXELS == raster.MAP_PIXELS

@@ -33,24 +33,10 @@ from gymnasium import spaces
 
 from amtc.envs import raster
 from amtc.envs.layouts import Box, Layout
+from amtc.envs.mazes import MAZES
 from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 from amtc.envs.world import check_seed
 from amtc.envs.worlds import WorldSpec
-
-MAZES = {
-    "UMaze": [[1, 1, 1, 1, 1], [1, 0, 0, 0, 1], [1, 1, 1, 0, 1], [1, 0, 0, 0, 1], [1, 1, 1, 1, 1]],
-    "Open": [[1, 1, 1, 1, 1, 1, 1], [1, 0, 0, 0, 0, 0, 1], [1, 0, 0, 0, 0, 0, 1], [1, 0, 0, 0, 0, 0, 1],
-             [1, 1, 1, 1, 1, 1, 1]],
-    "Medium": [[1, 1, 1, 1, 1, 1, 1, 1], [1, 0, 0, 1, 1, 0, 0, 1], [1, 0, 0, 1, 0, 0, 0, 1],
-               [1, 1, 0, 0, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1], [1, 0, 1, 0, 0, 1, 0, 1],
-               [1, 0, 0, 0, 1, 0, 0, 1], [1, 1, 1, 1, 1, 1, 1, 1]],
-    "Large": [[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1], [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 0, 1, 1, 0, 1, 0, 1, 0, 1, 0, 1], [1, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1],
-              [1, 0, 1, 1, 1, 1, 0, 1, 1, 1, 0, 1], [1, 0, 0, 1, 0, 1, 0, 0, 0, 0, 0, 1],
-              [1, 1, 0, 1, 0, 1, 0, 1, 0, 1, 1, 1], [1, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1],
-              [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]],
-}
-"""The mazes of Gymnasium-Robotics' ``maps`` module (U_MAZE, OPEN, MEDIUM_MAZE, LARGE_MAZE), 1 a wall."""
 
 ACTION_LOW, ACTION_HIGH = np.full(2, -1.0, np.float32), np.full(2, 1.0, np.float32)
 MAX_SPEED = 5.0

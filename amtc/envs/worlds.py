@@ -22,9 +22,10 @@ from typing import Any, Protocol
 import numpy as np
 from gymnasium import spaces
 
-from amtc.envs.raster import MAP_PIXELS
-
 BUILT_IN = ("car", "point_maze")
+MAP_PIXELS = 75
+"""Side of every world's maps (:data:`amtc.envs.raster.MAP_PIXELS`; here too, so naming a world in
+a config loads no simulator)."""
 
 
 class World(Protocol):
@@ -188,6 +189,15 @@ def world_names() -> tuple[str, ...]:
 def _check_name(world: str) -> None:
     if world not in world_names():
         raise ValueError(f"world must be one of {world_names()}, got {world!r}")
+
+
+def has_heading(world: str, maze: str = "UMaze") -> bool:
+    """Whether the world's body has a heading (the car's yaw), without building it or its spec's
+    simulator."""
+    _check_name(world)
+    if world in BUILT_IN:
+        return world == "car"
+    return _REGISTERED[world][1].heading is not None
 
 
 def world_spec(world: str = "car", maze: str = "UMaze") -> WorldSpec:

@@ -51,9 +51,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import yaml
 
-from amtc.envs.point_maze import MAZES
+from amtc.envs.mazes import MAZES
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
-from amtc.envs.worlds import world_names, world_spec
+from amtc.envs.worlds import has_heading, world_names
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -575,7 +575,7 @@ class Config(_Section):
             if racetrack:
                 raise ConfigError(f"eval.{racetrack[0]} must be 0 when game.world is {self.game.world}: the "
                                   f"racetrack is the car world's held-out layout")
-        if world_spec(self.game.world, self.game.maze).heading is None:
+        if not has_heading(self.game.world, self.game.maze):
             if self.network.car_frame or self.network.goal_bearing or self.network.egocentric:
                 raise ConfigError(f"network.car_frame, goal_bearing and egocentric must be false when game.world is "
                                   f"{self.game.world}: its body has no heading, so no frame of its own")

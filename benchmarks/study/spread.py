@@ -55,7 +55,7 @@ def goal_entropy(x: np.ndarray, y: np.ndarray, cell: float = CELL) -> float:
     cells = np.floor(np.stack([x, y], axis=1) / cell).astype(np.int64)
     _, counts = np.unique(cells, axis=0, return_counts=True)
     share = counts / counts.sum()
-    return float(-(share * np.log2(share)).sum())
+    return float(-(share * np.log2(share)).sum()) + 0.0  # + 0.0: one cell is 0 bits, not -0
 
 
 def window_curve(trials: dict[str, np.ndarray], teacher: int | None = None, window: int = WINDOW,
