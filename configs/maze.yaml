@@ -1,10 +1,10 @@
-# The second world: Gymnasium-Robotics' PointMaze (the UMaze, MuJoCo; pip install -e ".[maze]"), played as the default plays the car: 1 teacher x 4 goals, 60-step drives, 100-step attempts, trace BC, hindsight relabelling, sparse adversarial rewards, state-only 64-64 networks (the ball has no heading, so no body-frame features). Success within 0.45 m, as PointMaze's own. Held-out and test goals: free points of the maze at least 2 m from their start, reachable round its walls (docs/world.md).
+# The second world: Gymnasium-Robotics' PointMaze (the UMaze, MuJoCo; pip install -e ".[maze]"), played as the default plays the car: 1 teacher x 4 goals, 100-step drives, 150-step attempts (the ball covers up to 7.5 m in 150 steps; the UMaze's longest way round is about 7 m), trace BC, hindsight relabelling, sparse adversarial rewards, state-only 64-64 networks (the ball has no heading, so no body-frame features). Success within 0.45 m, as PointMaze's own. Held-out and test goals: free points of the maze at least 2 m from their start, reachable round its walls (docs/world.md).
 episodes: 720
 game:
   world: point_maze
   maze: UMaze
-  teacher_steps: 60
-  student_steps: 100
+  teacher_steps: 100
+  student_steps: 150
   success_radius: 0.45
 network:
   preset: light
@@ -30,6 +30,6 @@ eval:
   racetrack_goals: 0
   test_goals: 50
   test_racetrack_goals: 0
-  max_steps: 100
+  max_steps: 150
 log:
   checkpoint_every_episodes: 100
