@@ -29,14 +29,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from gymnasium import spaces
 
 from amtc.envs import raster
 from amtc.envs.layouts import Box, Layout
 from amtc.envs.mazes import MAZES
-from amtc.envs.rendering import STUDENT_PATH, draw_top_down
 from amtc.envs.world import check_seed
-from amtc.envs.worlds import WorldSpec
+from amtc.envs.worlds import WorldSpec, body_maps, body_picture, draw_free_goal
 
 ACTION_LOW, ACTION_HIGH = np.full(2, -1.0, np.float32), np.full(2, 1.0, np.float32)
 MAX_SPEED = 5.0
@@ -98,8 +96,7 @@ class PointMazeWorld:
     """A ball in one of :data:`MAZES`, resettable to the exact same state."""
 
     def __init__(self, maze: str = "UMaze", seed: int | None = None, maps: bool = True, spawn_margin: float = 0.25):
-        if maze not in MAZES:
-            raise ValueError(f"maze must be one of {', '.join(MAZES)}, got {maze!r}")
+        self.spec = point_maze_spec(maze)
         if not isinstance(maps, bool):
             raise ValueError(f"maps must be True or False, got {maps!r}")
         self.maze_name = maze
@@ -123,23 +120,11 @@ class PointMazeWorld:
         self.layout: Layout = tuple(Box(*self.cell_centre((r, c)), self.scaling, self.scaling)
                                     for r, c in zip(*np.nonzero(self.maze_map == 1)))
         self._obstacles = raster.obstacle_map(self.layout)
-        self.half_extent = maze_half_extent(maze)
+        self.half_extent = self.spec.half_extent
         """Half the maze's width along x and y (m), outer walls included."""
         self.path: list[tuple[float, float]] = []
         self.steps = 0
         self._closed = False
-
-    # Spaces --------------------------------------------------------------------------------
-
-    @staticmethod
-    def action_space() -> spaces.Box:
-        return spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
-
-    def state_space(self) -> spaces.Box:
-        """[x, y, vx, vy]: positions within the maze, speeds within :data:`MAX_SPEED`."""
-        x, y = self.half_extent
-        high = np.array([x, y, MAX_SPEED, MAX_SPEED], np.float32)
-        return spaces.Box(-high, high, dtype=np.float32)
 
     # Geometry --------------------------------------------------------------------------------
 
@@ -186,11 +171,7 @@ class PointMazeWorld:
                   high: float | None) -> tuple[float, float] | None:
         """One try at a goal ``low`` to ``high`` m (straight line) from ``start``, in a free cell
         reachable from the start's: a free point from ``rng`` (``margin`` inside its cell), or None."""
-        x, y = self.sample_free_point(min(margin, self.scaling / 2 - 1e-6), rng)
-        distance = float(np.hypot(x - start[0], y - start[1]))
-        if distance < low or (high is not None and distance > high) or not self.reachable(start, (x, y)):
-            return None
-        return x, y
+        return draw_free_goal(self, rng, start, min(margin, self.scaling / 2 - 1e-6), low, high)
 
     # Episode ---------------------------------------------------------------------------------
 
@@ -204,23 +185,15 @@ class PointMazeWorld:
         options.pop("layout", None)
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}; PointMaze takes 'pose'")
-        if pose is None:
-            x, y = self.sample_free_point()
-        else:
-            x, y = float(pose[0]), float(pose[1])
-            if self.cell_of(x, y) is None:
-                raise ValueError(f"pose ({x}, {y}) is not in a free cell of the {self.maze_name} maze")
-        qpos = self._point.init_qpos.copy()
-        qpos[:2] = (x, y)
-        self._point.set_state(qpos, np.zeros_like(self._point.init_qvel))
-        self.path = [self.position]
+        x, y = self.sample_free_point() if pose is None else (float(pose[0]), float(pose[1]))
+        self.place(x, y)
         self.steps = 0
 
     def place(self, x: float, y: float, heading: float = 0.0) -> None:
         """Put the ball at rest at (x, y), a free point (it has no heading)."""
         self._check_alive()
         if self.cell_of(x, y) is None:
-            raise ValueError(f"({x}, {y}) is not in a free cell of the {self.maze_name} maze")
+            raise ValueError(f"pose ({x}, {y}) is not in a free cell of the {self.maze_name} maze")
         qpos = self._point.data.qpos.copy()
         qpos[:2] = (x, y)
         self._point.set_state(qpos, np.zeros_like(self._point.init_qvel))
@@ -291,16 +264,7 @@ class PointMazeWorld:
     def occupancy(self, goal: tuple[float, float] | None = None, goal_radius: float = 0.45) -> np.ndarray:
         """uint8 (2, 75, 75) [ball, walls], or (3, 75, 75) with the goal's disc; the car's map
         geometry (:mod:`amtc.envs.raster`), so the maze sits in the middle of the map."""
-        channels = 2 if goal is None else 3
-        grid = np.zeros((channels, raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
-        if not self.maps:
-            return grid
-        x, y = self.position
-        raster.draw_disc(grid[0], x, y, BALL_RADIUS)
-        grid[1] = self._obstacles
-        if goal is not None:
-            raster.draw_disc(grid[2], float(goal[0]), float(goal[1]), goal_radius)
-        return grid
+        return body_maps(self.position, BALL_RADIUS, self._obstacles, goal, goal_radius, self.maps)
 
     def touching(self) -> bool:
         """Whether the ball touches a wall after the last step (MuJoCo's contacts, the floor's left out)."""
@@ -315,12 +279,8 @@ class PointMazeWorld:
 
     def render(self, goal=None, paths=None, goal_radius: float = 0.45, start=None) -> np.ndarray:
         """An RGB top-down picture (480, 480, 3) of the maze: walls, the paths, the goal and the ball."""
-        x, y = self.position
-        extent = max(self.half_extent)
-        return draw_top_down(self.layout, goal=goal, goal_radius=goal_radius,
-                             start=self.path[0] if start is None else start,
-                             paths=[(self.path, STUDENT_PATH)] if paths is None else paths,
-                             extent=extent, floor=extent, ball=(x, y, BALL_RADIUS))
+        return body_picture(self.layout, self.position, BALL_RADIUS, self.half_extent, self.path, goal, paths,
+                            goal_radius, start)
 
     # Lifetime --------------------------------------------------------------------------------
 

@@ -219,20 +219,58 @@ def make_world(world: str = "car", *, layout: Any = "random", maze: str = "UMaze
     """A world by name and its spec: ``car`` takes ``layout`` and ``spawn_margin`` (1 m),
     ``point_maze`` takes ``maze`` and ``spawn_margin`` (a quarter cell), a registered world
     ``spawn_margin``."""
-    _check_name(world)
+    spec = world_spec(world, maze)
     if world == "car":
-        from amtc.envs.observations import CAR_SPEC
         from amtc.envs.world import CarWorld
 
         margin = 1.0 if spawn_margin is None else spawn_margin
-        return CarWorld(layout=layout, spawn_margin=margin, seed=seed, maps=maps), CAR_SPEC
+        return CarWorld(layout=layout, spawn_margin=margin, seed=seed, maps=maps), spec
     if world == "point_maze":
-        from amtc.envs.point_maze import PointMazeWorld, point_maze_spec
+        from amtc.envs.point_maze import PointMazeWorld
 
         margin = 0.25 if spawn_margin is None else spawn_margin
-        return PointMazeWorld(maze, seed=seed, maps=maps, spawn_margin=margin), point_maze_spec(maze)
-    make, spec = _REGISTERED[world]
-    return make(maps=maps, seed=seed, spawn_margin=spawn_margin), spec
+        return PointMazeWorld(maze, seed=seed, maps=maps, spawn_margin=margin), spec
+    return _REGISTERED[world][0](maps=maps, seed=seed, spawn_margin=spawn_margin), spec
+
+
+def draw_free_goal(world, rng: np.random.Generator, start: Sequence[float], margin: float, low: float,
+                   high: float | None) -> tuple[float, float] | None:
+    """One try at a goal for :meth:`World.draw_goal`, for a world whose ``sample_free_point(margin,
+    rng)`` draws from a given generator and whose ``reachable(start, goal)`` decides reachability:
+    a free point, kept when it lies ``low`` to ``high`` m (straight line) from ``start`` and is
+    reachable from it."""
+    goal = world.sample_free_point(margin, rng)
+    distance = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
+    ok = low <= distance and (high is None or distance <= high) and world.reachable(start, goal)
+    return goal if ok else None
+
+
+def body_maps(position: tuple[float, float], body_radius: float, obstacles: np.ndarray, goal=None,
+              goal_radius: float = 1.0, maps: bool = True) -> np.ndarray:
+    """The maps of a round body (:meth:`World.occupancy`): [body, obstacles], or with ``goal`` also
+    its disc, on the car's raster; all zeros without ``maps``. ``obstacles`` is the world's
+    obstacle channel, drawn once (:func:`amtc.envs.raster.obstacle_map`)."""
+    from amtc.envs import raster
+
+    grid = np.zeros((2 if goal is None else 3, MAP_PIXELS, MAP_PIXELS), np.uint8)
+    if maps:
+        raster.draw_disc(grid[0], position[0], position[1], body_radius)
+        grid[1] = obstacles
+        if goal is not None:
+            raster.draw_disc(grid[2], float(goal[0]), float(goal[1]), goal_radius)
+    return grid
+
+
+def body_picture(layout, position: tuple[float, float], body_radius: float, half_extent: tuple[float, float],
+                 path, goal=None, paths=None, goal_radius: float = 1.0, start=None) -> np.ndarray:
+    """A round body's top-down picture (:meth:`World.render`), the world's walls and boxes in
+    ``layout``, zoomed to its ``half_extent``; ``paths`` default to ``path`` in the student's colour."""
+    from amtc.envs.rendering import STUDENT_PATH, draw_top_down
+
+    extent = max(half_extent)
+    return draw_top_down(layout, goal=goal, goal_radius=goal_radius, start=path[0] if start is None else start,
+                         paths=[(path, STUDENT_PATH)] if paths is None else paths,
+                         extent=extent, floor=extent, ball=(position[0], position[1], body_radius))
 
 
 class PlanarWorld:
@@ -286,30 +324,22 @@ class PlanarWorld:
         return self.clearance(*self.position) <= self.BODY_RADIUS
 
     def draw_goal(self, rng, start, margin, low, high):
-        goal = self.sample_free_point(margin, rng)
-        distance = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
-        ok = low <= distance and (high is None or distance <= high) and self.reachable(start, goal)
-        return goal if ok else None
+        return draw_free_goal(self, rng, start, margin, low, high)
 
     def occupancy(self, goal=None, goal_radius: float = 1.0) -> np.ndarray:
+        return body_maps(self.position, self.BODY_RADIUS, self._obstacle_map(), goal, goal_radius, self.maps)
+
+    def _obstacle_map(self) -> np.ndarray:
+        """The obstacle channel of ``layout``, drawn once per layout (maps are taken every step)."""
         from amtc.envs import raster
 
-        grid = np.zeros((2 if goal is None else 3, MAP_PIXELS, MAP_PIXELS), np.uint8)
-        if self.maps:
-            raster.draw_disc(grid[0], *self.position, self.BODY_RADIUS)
-            grid[1] = raster.obstacle_map(self.layout)
-            if goal is not None:
-                raster.draw_disc(grid[2], float(goal[0]), float(goal[1]), goal_radius)
-        return grid
+        if getattr(self, "_drawn", (None, None))[0] is not self.layout:
+            self._drawn = (self.layout, raster.obstacle_map(self.layout))
+        return self._drawn[1]
 
     def render(self, goal=None, paths=None, goal_radius: float = 1.0, start=None) -> np.ndarray:
-        from amtc.envs.rendering import STUDENT_PATH, draw_top_down
-
-        extent = max(self.spec.half_extent)
-        return draw_top_down(self.layout, goal=goal, goal_radius=goal_radius,
-                             start=self.path[0] if start is None else start,
-                             paths=[(self.path, STUDENT_PATH)] if paths is None else paths,
-                             extent=extent, floor=extent, ball=(*self.position, self.BODY_RADIUS))
+        return body_picture(self.layout, self.position, self.BODY_RADIUS, self.spec.half_extent, self.path,
+                            goal, paths, goal_radius, start)
 
     def state_dict(self, snapshots: Sequence[Any] = ()) -> dict:
         return {"now": self.snapshot(), "rng": self.rng.bit_generator.state, "snapshots": list(snapshots)}

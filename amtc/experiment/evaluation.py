@@ -200,12 +200,11 @@ def _world_cases(world: str, maze: str, n: int, seed: int, min_distance: float, 
                  max_tries: int) -> tuple[EvalCase, ...]:
     """:func:`make_eval_cases` in a world other than the car's."""
     body, _ = make_world(world, maze=maze)
-    rng = np.random.default_rng(seed)
+    body.rng = rng = np.random.default_rng(seed)
     cases = []
     try:
         for number in range(n):
             for _ in range(max_tries):
-                body.rng = rng
                 start = body.sample_free_point(body.spawn_margin)
                 goal = body.draw_goal(rng, start, body.spawn_margin, min_distance, max_distance)
                 if goal is not None:
