@@ -42,7 +42,6 @@ import json
 import os
 import shlex
 import shutil
-import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -58,7 +57,7 @@ import numpy as np
 from amtc.experiment.config import ConfigError, load_config
 from amtc.experiment.files import atomic_write_bytes
 from benchmarks.learning.peer_configs import BEST, label, peer
-from benchmarks.learning.processes import Learner, LearnerFailed, run_learners
+from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_sigterm, run_learners
 
 THRESHOLDS = (0.5, 0.8)
 AMTC = "amtc"
@@ -343,10 +342,6 @@ def _sb3_version() -> str | None:
     return stable_baselines3.__version__
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
@@ -357,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     except (BenchmarkError, ConfigError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, _interrupt)
+    interrupt_on_sigterm()
     budget_s, work, raw = args.minutes * 60, Path(args.work), out / "raw"
     names = [AMTC, *args.peers]
 
@@ -388,13 +383,13 @@ def main(argv: list[str] | None = None) -> int:
         name, seed = learner.name.rsplit("_seed", 1)
         source = work / (f"amtc_seed{seed}/metrics.csv" if name == AMTC else f"{learner.name}.csv")
         if name == AMTC:
-            shutil.copyfile(work / f"amtc_seed{seed}" / "config.yaml", raw / f"{learner.name}_config.yaml")
+            config_file = work / f"amtc_seed{seed}" / "config.yaml"
+            atomic_write_bytes(raw / f"{learner.name}_config.yaml", config_file.read_bytes())
         atomic_write_bytes(raw / f"{learner.name}.json", json.dumps(
             {"command": shown(learner.command), "budget_s": budget_s,
              "finished": datetime.datetime.now().isoformat(timespec="seconds"),
              "load_average": os.getloadavg()[0]}, indent=2).encode())
-        shutil.copyfile(source, raw / f"{learner.name}.csv.partial")
-        (raw / f"{learner.name}.csv.partial").replace(raw / f"{learner.name}.csv")
+        atomic_write_bytes(raw / f"{learner.name}.csv", source.read_bytes())  # last: the learner is done
         print(f"learning_speed: {learner.name} done", file=sys.stderr)
 
     print(f"learning_speed: {len(learners)} of {len(names) * len(args.seeds)} learners to run, {args.jobs} at once, "

@@ -30,8 +30,6 @@ import csv
 import datetime
 import json
 import shlex
-import shutil
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -39,7 +37,7 @@ from statistics import mean
 
 from amtc.experiment.files import atomic_write_bytes
 from benchmarks.learning.peer_configs import GRIDS, LABELS, peer
-from benchmarks.learning.processes import Learner, LearnerFailed, run_learners
+from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_sigterm, run_learners
 
 DEFAULT_OUT = "benchmarks/results/learning/peers/tuning"
 DEFAULT_WORK = "runs/peer_tuning"
@@ -130,10 +128,6 @@ def markdown(summary: dict, record: dict) -> str:
     return "\n".join(lines)
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.learning.peer_tuning", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -150,7 +144,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
-    signal.signal(signal.SIGTERM, _interrupt)
+    interrupt_on_sigterm()
     peers = list(GRIDS) if args.peer == "all" else [args.peer]
     out, work = Path(args.out), Path(args.work)
     expected = budget(args.minutes, args.seed)
@@ -169,11 +163,10 @@ def main(argv: list[str] | None = None) -> int:
             return Learner(name, tuple(command), work / f"{name}.log", args.minutes * 60)
 
         def finished(item: Learner) -> None:
-            shutil.copyfile(work / f"{item.name}.csv", out / f"{item.name}.csv.partial")
-            (out / f"{item.name}.csv.partial").replace(out / f"{item.name}.csv")
             atomic_write_bytes(out / f"{item.name}.json", json.dumps(
                 {"budget": expected, "command": shlex.join(["python", "-m", *item.command[2:]]),
                  "finished": datetime.datetime.now().isoformat(timespec="seconds")}, indent=2).encode())
+            atomic_write_bytes(out / f"{item.name}.csv", (work / f"{item.name}.csv").read_bytes())  # last: done
             print(f"peer_tuning: {item.name} done", file=sys.stderr)
 
         if missing:

@@ -42,6 +42,15 @@ class Learner:
     clock_file: Path | None = None
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def interrupt_on_sigterm() -> None:
+    """Make SIGTERM stop a command as Ctrl-C does: its learners stopped, what they finished kept."""
+    signal.signal(signal.SIGTERM, _interrupt)
+
+
 def log_tail(path: Path, lines: int = 20) -> str:
     text = path.read_text(errors="replace").splitlines() if path.exists() else []
     return "\n".join(text[-lines:])
