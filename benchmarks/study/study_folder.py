@@ -84,6 +84,13 @@ class StudyRun:
     def end(self, axis: str) -> float:
         return float(self.column(axis)[-1])
 
+    def first_reaching(self, column: str, threshold: float, axis: str) -> float:
+        """Where on ``axis`` the first evaluation of ``column`` at or above ``threshold`` came;
+        inf when none did (later than any that did)."""
+        values, positions = self.column(column), self.column(axis)
+        reached = np.flatnonzero(values >= threshold)
+        return float(positions[reached[0]]) if reached.size else math.inf
+
 
 @dataclass
 class Study:

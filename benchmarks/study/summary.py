@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import statistics
 import sys
 from collections.abc import Sequence
@@ -64,6 +65,9 @@ from benchmarks.study.sweep_errors import SweepError
 SUMMARY_FILE = "summary.md"
 LAST = 5
 """The evaluations of a run's end averaged for the steadier figure."""
+EARLY = 0.7
+"""The test success whose first arrival the learning-speed table reports: a description chosen
+after the part-A curves were seen (the teachers' runs rise sooner), so it decides no claim."""
 NAMES = {"test": "test", "test_racetrack": "test racetrack", "held_out": "held-out", "racetrack": "held-out racetrack",
          REWARD: "student reward"}
 
@@ -142,6 +146,38 @@ def condition_table(study: Study, names: Sequence[str], options: Options) -> lis
         seeds = ",".join(str(seed) for seed in study.seeds(name)) or "-"
         lines.append(f"| {name} | {len(runs)} ({seeds}) | {' | '.join(cells)} | {wall:.1f} | {steps:,.0f} |")
     return lines
+
+
+def arrival_table(study: Study, names: Sequence[str], options: Options) -> list[str]:
+    """Per condition: where each run's test success first reached :data:`EARLY`, in env steps
+    and episodes (medians, and every seed's), and how many runs never did."""
+    columns = options.columns
+    lines = [f"| condition | env steps to {EARLY} (median) | episodes to {EARLY} (median) | env steps, each seed "
+             "| never reached |", "|---|---:|---:|---|---:|"]
+    for name in names:
+        runs = study.runs[name]
+        steps = [run.first_reaching(columns.test, EARLY, columns.env_steps) for run in runs]
+        episodes = [run.first_reaching(columns.test, EARLY, columns.episodes) for run in runs]
+        never = sum(math.isinf(value) for value in steps)
+        each = ", ".join(_arrival(value) for value in steps) or "-"
+        lines.append(f"| {name} | {_arrival(_median(steps))} | {_arrival(_median(episodes))} "
+                     f"| {each} | {never} |")
+    return lines
+
+
+def _median(values: Sequence[float]) -> float:
+    return statistics.median(values) if values else math.nan
+
+
+def _arrival(value: float) -> str:
+    """A place on an axis: 'never' for inf (the median run never arrived), '-' for NaN (no runs)."""
+    return "never" if math.isinf(value) else "-" if math.isnan(value) else f"{value:,.0f}"
+
+
+def _evaluation_every(study: Study) -> str:
+    """The runs' ``eval.every_episodes``: one number, or each distinct one."""
+    values = sorted({run.config.eval.every_episodes for runs in study.runs.values() for run in runs})
+    return "/".join(map(str, values)) or "-"
 
 
 def where(evidence: Evidence) -> str:
@@ -250,6 +286,11 @@ def summary_markdown(study: Study, names: Sequence[str], teachers: dict[str, boo
               "shortest run of either condition reached) when one side has no teachers, else at equal episodes "
               "(each run's end).", "",
               *improvement_table(comparisons, names), "",
+              "## How soon each condition learns (descriptive)", "",
+              f"Where each run's test success first reached {EARLY} (evaluations every "
+              f"{_evaluation_every(study)} episodes), runs that never did counted as later than any that did. "
+              "This table was added after the curves were seen, to describe them; it decides no claim.", "",
+              *arrival_table(study, names, options), "",
               "## Claims", "",
               "The rule, fixed in `benchmarks/study/claims.py` before any run: a comparison X > Y holds when "
               "the CI of P(X > Y) lies wholly above 0.5 and fails when wholly below (one that expects X *no "
