@@ -74,6 +74,18 @@ def test_claims_are_answered_by_the_rule_and_wait_for_missing_seeds(study):
     assert "| 4x1 over 1x4 | at each run's end (equal episodes) | 0.85 [" in text  # 17 of 20 pairs
 
 
+def test_how_soon_each_condition_reaches_0_7_counts_the_runs_that_never_do_as_later(study):
+    _, _, text = study
+    section = text.split("## How soon each condition learns")[1].split("## Claims")[0]
+    rows = {line.split(" | ")[0].strip("| "): [cell.strip() for cell in line.split("|")[2:-1]]
+            for line in section.splitlines() if line.startswith("| ") and not line.startswith("| condition")}
+    # 1x4 ends at 0.80-0.88 rising linearly over 720 episodes: first at 0.7 at planned episode 640, 640,
+    # 600, 600, 600 (odd seeds an episode late), 600 env steps an episode
+    assert rows["1x4"] == ["360,600", "601", "384,000, 384,600, 360,000, 360,600, 360,000", "0"]
+    assert rows["no-curriculum"] == ["never", "never", "never, never, never, never, never", "5"]
+    assert rows["4x1"][3] == "0" and len(rows["4x1"][2].split(", ")) == 4  # seed 4 is missing
+
+
 def test_the_same_runs_give_the_same_summary(study, tmp_path):
     results, _, text = study
     assert make_summary(results, tmp_path, options=NUMBERS) == [tmp_path / "summary.md"]
