@@ -104,8 +104,9 @@ GRIDS: dict[str, tuple[str, ...]] = {
 }
 """Each peer's tuning grid, in the order the tuning runs them."""
 
-BEST: dict[str, str] = {"td3": "td3-zoo", "sac": "sac-zoo"}
-"""Each peer's best configuration in the committed tuning runs (the grid's first until they exist)."""
+BEST: dict[str, str] = {"td3": "td3-sb3", "sac": "sac-zoo"}
+"""Each peer's best configuration in the committed tuning runs (the grid's first while its grid is
+incomplete): ``benchmarks/results/learning/peers/tuning/tuning.md``."""
 
 LABELS = {"td3": "SB3 TD3 + HER", "sac": "SB3 SAC + HER"}
 
