@@ -141,8 +141,8 @@ def condition_table(study: Study, names: Sequence[str], options: Options) -> lis
                  for measure in SUCCESS_MEASURES]
         cells += [fmt(interval(scores(study, name, measure, EPISODES, None, columns, window=LAST),
                                resamples=options.resamples)) for measure in ("test", "held_out")]
-        wall = statistics.median(run.end(columns.wall_time) for run in runs) / 60 if runs else float("nan")
-        steps = statistics.median(run.end(columns.env_steps) for run in runs) if runs else float("nan")
+        wall = _median([run.end(columns.wall_time) for run in runs]) / 60
+        steps = _median([run.end(columns.env_steps) for run in runs])
         seeds = ",".join(str(seed) for seed in study.seeds(name)) or "-"
         lines.append(f"| {name} | {len(runs)} ({seeds}) | {' | '.join(cells)} | {wall:.1f} | {steps:,.0f} |")
     return lines
@@ -166,6 +166,7 @@ def arrival_table(study: Study, names: Sequence[str], options: Options) -> list[
 
 
 def _median(values: Sequence[float]) -> float:
+    """The median, NaN without values (a condition with no finished run)."""
     return statistics.median(values) if values else math.nan
 
 
