@@ -104,7 +104,7 @@ GRIDS: dict[str, tuple[str, ...]] = {
 }
 """Each peer's tuning grid, in the order the tuning runs them."""
 
-BEST: dict[str, str] = {"td3": "td3-sb3", "sac": "sac-zoo"}
+BEST: dict[str, str] = {"td3": "td3-sb3", "sac": "sac-net64"}
 """Each peer's best configuration in the committed tuning runs (the grid's first while its grid is
 incomplete): ``benchmarks/results/learning/peers/tuning/tuning.md``."""
 
