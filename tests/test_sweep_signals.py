@@ -20,9 +20,16 @@ SWEEP = ["--presets", "smoke", "--seeds", "0", "--env-steps", "5000", "--jobs", 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
 
 
+def default_hangup() -> None:
+    """SIGHUP back to its default in the driver (and so its trainers): a suite run under ``nohup``
+    hands its children an ignored SIGHUP, which the trainer rightly leaves ignored."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def start_driver(out: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "benchmarks.study.sweep", "--out", str(out), *SWEEP], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=default_hangup)
 
 
 def alive(pid: int) -> bool:
