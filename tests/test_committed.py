@@ -4,11 +4,15 @@ losing nothing committed. Fake runners; no training runs here."""
 
 import json
 import shlex
+import subprocess
+
+import pytest
 
 from study_runs import COMMIT, write_run_files, write_study_run
 
 from amtc.experiment.config import config_to_dict, load_config, read_config
-from benchmarks.study.committed import COMMAND_FILE, Source, publish, read_source
+import benchmarks.study.committed as committed_module
+from benchmarks.study.committed import COMMAND_FILE, TRAINER_PATHS, Source, publish, read_source
 from benchmarks.study.conditions import study_condition
 from benchmarks.study.runs import COMMITTED, job_state
 from benchmarks.study.sweep import _run_locally, committer, main, plan, run_sweep
@@ -112,3 +116,39 @@ def test_read_source_of_a_run_without_command_txt_is_unknown(tmp_path):
     assert read_source(tmp_path) == Source(None, None)
     (tmp_path / COMMAND_FILE).write_text("# commit 0123abc (dirty)\npython -m amtc.train\n")
     assert read_source(tmp_path) == Source("0123abc", True)
+
+
+def test_the_trainer_fingerprint_is_equal_exactly_for_commits_with_the_same_trainer_code(tmp_path):
+    def git(*arguments):
+        return subprocess.run(["git", *arguments], cwd=tmp_path, check=True, capture_output=True, text=True).stdout.strip()
+
+    git("init", "-q")
+    assert TRAINER_PATHS == ("amtc", "configs", "pyproject.toml")
+    (tmp_path / "amtc").mkdir()
+    (tmp_path / "configs").mkdir()
+    (tmp_path / "amtc" / "a.py").write_text("x = 1\n")
+    (tmp_path / "configs" / "d.yaml").write_text("seed: 0\n")
+    (tmp_path / "pyproject.toml").write_text("[project]\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "one")
+    one = git("rev-parse", "HEAD")
+    (tmp_path / "README.md").write_text("docs\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "docs only")
+    docs = git("rev-parse", "HEAD")
+    (tmp_path / "configs" / "d.yaml").write_text("seed: 1\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "a preset")
+    preset = git("rev-parse", "HEAD")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(committed_module, "REPO", tmp_path)
+        first, second, third = (committed_module.trainer_fingerprint(c) for c in (one, docs, preset))
+        assert first == second != third and len(first) == 40
+        assert committed_module.trainer_fingerprint("0" * 40) is None
+        assert committed_module.trainer_fingerprint("--help") is None
+        source = committed_module.git_source()
+    assert source == Source(preset, False, third)
+    job, = study_jobs(tmp_path, ["1x4"])
+    job.results.mkdir(parents=True)
+    (job.results / COMMAND_FILE).write_text(committed_module.command_text(job, source))
+    assert read_source(job.results) == source

@@ -86,6 +86,20 @@ def test_how_soon_each_condition_reaches_0_7_counts_the_runs_that_never_do_as_la
     assert rows["4x1"][3] == "0" and len(rows["4x1"][2].split(", ")) == 4  # seed 4 is missing
 
 
+def test_the_harder_set_is_reported_beside_when_the_runs_have_it_and_decides_nothing(study, tmp_path):
+    assert "## The harder set" not in study[2]
+    for seed in range(5):
+        write_study_run(tmp_path, "1x4", seed, 0.8, hard=0.90 - 0.01 * seed)
+        write_study_run(tmp_path, "no-bc", seed, 0.8, hard=0.5)
+    make_summary(tmp_path, names=["1x4", "no-bc"], options=NUMBERS)
+    text = (tmp_path / "summary.md").read_text()
+    section = text.split("## The harder set (descriptive)")[1].split("## How soon")[0]
+    assert "goals 5-8 m away, 150 steps an attempt, fresh layouts" in section
+    assert "| 1x4 | 5 | 0.88 [" in section and "| no-bc | 5 | 0.50 [0.50, 0.50] |" in section
+    assert "| 1x4 over no-bc | 1.00 [1.00, 1.00] |" in section
+    assert claim_answers(text) == {"C3": "inconclusive"}  # the test set decides: 1x4 ties no-bc there
+
+
 def test_the_same_runs_give_the_same_summary(study, tmp_path):
     results, _, text = study
     assert make_summary(results, tmp_path, options=NUMBERS) == [tmp_path / "summary.md"]
@@ -103,8 +117,9 @@ def test_q3_is_refuted_inconclusive_or_supported_by_where_its_interval_lies(tmp_
 
 def test_runs_from_other_trainer_code_are_refused_unless_allowed(tmp_path, capsys):
     for seed in range(2):
-        write_study_run(tmp_path, "1x4", seed, 0.8, commit="b" * 40)
-        write_study_run(tmp_path, "no-bc", seed, 0.3, commit="c" * 40 if seed else "b" * 40)
+        write_study_run(tmp_path, "1x4", seed, 0.8, commit="b" * 40, trainer="1" * 40)
+        write_study_run(tmp_path, "no-bc", seed, 0.3, commit="c" * 40 if seed else "b" * 40,
+                        trainer="2" * 40 if seed else "1" * 40)
     argv = [str(tmp_path), "--conditions", "1x4", "no-bc", "--seeds", "0-1", "--resamples", "100",
             "--curve-resamples", "10"]
     assert main(argv) == 2
@@ -113,8 +128,19 @@ def test_runs_from_other_trainer_code_are_refused_unless_allowed(tmp_path, capsy
     assert not (tmp_path / "summary.md").exists()
     assert main([*argv, "--allow-mixed-code"]) == 0
     assert "**Mixed code, allowed by --allow-mixed-code**" in (tmp_path / "summary.md").read_text()
-    write_study_run(tmp_path, "no-bc", 1, 0.3, commit="b" * 40, dirty=True)
+    write_study_run(tmp_path, "no-bc", 1, 0.3, commit="b" * 40, dirty=True, trainer="1" * 40)
     assert main(argv) == 2 and "uncommitted trainer changes" in capsys.readouterr().err
+
+
+def test_commits_that_differ_only_outside_the_trainer_count_as_one_and_unknown_ones_are_named(tmp_path, capsys):
+    argv = [str(tmp_path), "--conditions", "1x4", "--seeds", "0-2", "--resamples", "100", "--no-figures"]
+    write_study_run(tmp_path, "1x4", 0, 0.8, commit="b" * 40, trainer="1" * 40)
+    write_study_run(tmp_path, "1x4", 1, 0.8, commit="c" * 40, trainer="1" * 40)
+    assert main(argv) == 0 and "Mixed code" not in (tmp_path / "summary.md").read_text()
+    write_study_run(tmp_path, "1x4", 2, 0.8, commit="d" * 40, trainer=None)
+    assert main(argv) == 2
+    error = capsys.readouterr().err
+    assert f"name commits this repository does not have ({'d' * 12}) and keep no fingerprint" in error
 
 
 def test_the_columns_are_parameters_and_an_empty_study_is_all_missing(tmp_path, capsys):

@@ -389,3 +389,30 @@ def test_ray_option_errors_are_clean_under_python_m(tmp_path):
     assert result.returncode == 2, result.stderr[-3000:]
     assert result.stderr.splitlines()[-1] == "error: --retries must be >= 0, got -1"
     assert "Traceback" not in result.stderr and not out.exists()
+
+
+def test_vary_runs_each_condition_once_per_value_in_a_folder_of_its_own(tmp_path, capsys):
+    argv = ["--out", str(tmp_path / "sweep"), "--conditions", "1x4", "no-bc", "--seeds", "0",
+            "--vary", "game.start_noise=0.1,0.5", "--dry-run"]
+    assert main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    folders = [line.split("--out ")[1].split()[0] for line in lines]
+    assert folders == [str(tmp_path / "sweep" / name / "seed0") for name in
+                       ("1x4+start_noise=0.1", "1x4+start_noise=0.5", "no-bc+start_noise=0.1", "no-bc+start_noise=0.5")]
+    assert "bc.weight=0 game.start_noise=0.5 seed=0" in lines[3]
+    assert load_config("default", lines[1].split(str(tmp_path / "sweep" / "1x4+start_noise=0.5" / "seed0"))[1]
+                       .split()).game.start_noise == 0.5
+
+
+@pytest.mark.parametrize("vary, message", [
+    ("game.start_noise", "--vary must look like KEY=V1,V2,..."),
+    ("game.start_noise=0.1,0.1", "with distinct values"),
+    ("game.start_noise=0.1,", "with distinct values"),
+    ("game.start_noise=-1", "game.start_noise must be a finite distance >= 0"),
+])
+def test_a_bad_vary_is_refused_naming_it_before_anything_is_written(tmp_path, capsys, vary, message):
+    out = tmp_path / "sweep"
+    assert main(["--out", str(out), "--conditions", "1x4", "--seeds", "0", "--vary", vary]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("error: ") and message in error and error.count("\n") == 1, error
+    assert not out.exists()

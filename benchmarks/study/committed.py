@@ -9,11 +9,14 @@ only what is missing, and the summary reads nothing else.
 
 Which commit: the code a run depends on is the trainer's (``TRAINER_PATHS``); commits that differ
 elsewhere (the results committed as they come, docs, the benchmarks) ran the same code. A tree is
-dirty when those paths have uncommitted changes.
+dirty when those paths have uncommitted changes. ``command.txt`` also keeps the trainer code's
+fingerprint (``trainer_fingerprint``), so runs stay comparable after the commit they name is gone
+(a study's worktree branch that was not kept).
 """
 
 from __future__ import annotations
 
+import hashlib
 import re
 import shlex
 import subprocess
@@ -29,15 +32,17 @@ TRAINER_PATHS = ("amtc", "configs", "pyproject.toml")
 """The files a run's results depend on: the trainer, its presets, its pinned dependencies."""
 
 _COMMIT_LINE = re.compile(r"^# commit (\S+) \((clean|dirty|unknown)\)$")
+_TRAINER_LINE = re.compile(r"^# trainer code ([0-9a-f]{40})\b")
 
 
 @dataclass(frozen=True)
 class Source:
-    """The code a run ran: its commit (None: not a git checkout) and whether ``TRAINER_PATHS``
-    had uncommitted changes (None: unknown)."""
+    """The code a run ran: its commit (None: not a git checkout), whether ``TRAINER_PATHS``
+    had uncommitted changes (None: unknown) and the commit's trainer fingerprint (None: unknown)."""
 
     commit: str | None
     dirty: bool | None
+    trainer: str | None = None
 
     @property
     def label(self) -> str:
@@ -54,21 +59,26 @@ def _git(*arguments: str) -> subprocess.CompletedProcess | None:
 
 
 def git_source() -> Source:
-    """The checkout's HEAD and whether the trainer's files differ from it."""
+    """The checkout's HEAD, whether the trainer's files differ from it, and its fingerprint."""
     head = _git("rev-parse", "HEAD")
     if head is None or head.returncode != 0:
         return Source(None, None)
     status = _git("status", "--porcelain", "--", *TRAINER_PATHS)
     dirty = None if status is None or status.returncode != 0 else bool(status.stdout.strip())
-    return Source(head.stdout.strip(), dirty)
+    commit = head.stdout.strip()
+    return Source(commit, dirty, trainer_fingerprint(commit))
 
 
-def same_trainer_code(first: str, second: str) -> bool:
-    """Whether two commits hold the same ``TRAINER_PATHS`` (False when git cannot tell)."""
-    if first == second:
-        return True
-    result = _git("diff", "--quiet", first, second, "--", *TRAINER_PATHS)
-    return result is not None and result.returncode == 0
+def trainer_fingerprint(commit: str) -> str | None:
+    """The SHA-1 of the git object ids of ``TRAINER_PATHS`` at ``commit`` (``git rev-parse
+    COMMIT:amtc COMMIT:configs COMMIT:pyproject.toml``, one a line): equal exactly when the two
+    commits hold the same trainer code. None when this repository does not have the commit."""
+    if not re.fullmatch(r"[0-9a-f]{4,40}", commit):
+        return None
+    result = _git("rev-parse", *(f"{commit}:{path}" for path in TRAINER_PATHS))
+    if result is None or result.returncode != 0:
+        return None
+    return hashlib.sha1(result.stdout.encode("ascii")).hexdigest()
 
 
 def reproduce_command(job: Job) -> str:
@@ -81,23 +91,29 @@ def reproduce_command(job: Job) -> str:
 
 
 def command_text(job: Job, source: Source) -> str:
-    """``command.txt``: the commit line (read back by ``read_source``) and the command."""
-    return (f"# commit {source.label}\n"
+    """``command.txt``: the commit line and the trainer's fingerprint (read back by
+    ``read_source``), and the command."""
+    trainer = "" if source.trainer is None else (
+        f"# trainer code {source.trainer} (benchmarks.study.committed.trainer_fingerprint of that commit)\n")
+    return (f"# commit {source.label}\n{trainer}"
             f"# {job.name}: from the repository root of a checkout of that commit, this command runs it "
             f"from scratch (any --out will do):\n"
             f"{reproduce_command(job)}\n")
 
 
 def read_source(folder: str | Path) -> Source:
-    """The source a committed run names in its ``command.txt``; unknown when it has none."""
+    """The source a committed run names in its ``command.txt``; unknown when it has none. An
+    older file without the fingerprint line gives ``trainer`` None."""
     path = Path(folder) / COMMAND_FILE
     if not path.is_file():
         return Source(None, None)
-    match = _COMMIT_LINE.match(path.read_text(encoding="utf-8").partition("\n")[0])
+    lines = path.read_text(encoding="utf-8").splitlines()
+    match = _COMMIT_LINE.match(lines[0]) if lines else None
     if match is None:
         return Source(None, None)
     commit, state = match.groups()
-    return Source(None if commit == "unknown" else commit, None if state == "unknown" else state == "dirty")
+    trainer = next((found.group(1) for line in lines[1:2] if (found := _TRAINER_LINE.match(line))), None)
+    return Source(None if commit == "unknown" else commit, None if state == "unknown" else state == "dirty", trainer)
 
 
 def publish(job: Job, source: Source) -> list[Path]:

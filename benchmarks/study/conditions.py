@@ -90,6 +90,21 @@ def preset_conditions(presets: Sequence[str]) -> list[Condition]:
     return [Condition(preset, f"the {preset} preset as it is", (), preset=preset) for preset in presets]
 
 
+def varied(conditions: Sequence[Condition], vary: str) -> list[Condition]:
+    """Each condition once per value of ``vary`` (``KEY=V1,V2,...``), named ``NAME+LEAF=V``
+    (``1x4+start_noise=0.25`` for ``game.start_noise``), the value's override after the
+    condition's own: a curve over one setting, every point a condition of its own folder."""
+    key, equals, values = vary.partition("=")
+    key = key.strip()
+    points = [value.strip() for value in values.split(",")]
+    if not equals or not key or not all(points) or len(set(points)) != len(points):
+        raise ValueError(f"--vary must look like KEY=V1,V2,... with distinct values, got {vary!r}")
+    leaf = key.rpartition(".")[2]
+    return [Condition(f"{condition.name}+{leaf}={value}", f"{condition.about}; {key}={value}",
+                      (*condition.overrides, f"{key}={value}"), condition.preset)
+            for condition in conditions for value in points]
+
+
 def listing(conditions: Sequence[Condition] = STUDY_CONDITIONS, base: str | None = DEFAULT_BASE) -> str:
     """What ``--list-conditions`` prints: each condition's name, meaning and overrides of the
     base (``base`` None: the conditions are whole presets)."""

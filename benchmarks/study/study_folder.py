@@ -36,6 +36,7 @@ class Columns:
     test_racetrack: str = "test_racetrack_success_rate"
     held_out: str = "success_rate"
     racetrack: str = "racetrack_success_rate"
+    hard: str = "hard_success_rate"
     reward: str = "student_reward_last100"
     episodes: str = "episode"
     env_steps: str = "env_steps"

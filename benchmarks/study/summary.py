@@ -25,6 +25,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from amtc.envs.rules import has_teachers
 from amtc.experiment.files import UserError, atomic_write_bytes
 from benchmarks.study.claims import (
@@ -37,7 +39,7 @@ from benchmarks.study.claims import (
     success_pairs,
     verdict,
 )
-from benchmarks.study.committed import same_trainer_code
+from benchmarks.study.committed import trainer_fingerprint
 from benchmarks.study.conditions import (
     DEFAULT_BASE,
     STUDY_RESULTS,
@@ -65,9 +67,15 @@ from benchmarks.study.sweep_errors import SweepError
 SUMMARY_FILE = "summary.md"
 LAST = 5
 """The evaluations of a run's end averaged for the steadier figure."""
-EARLY = 0.7
-"""The test success whose first arrival the learning-speed table reports: a description chosen
-after the part-A curves were seen (the teachers' runs rise sooner), so it decides no claim."""
+EARLY = {DEFAULT_BASE: 0.7, "cpu-random": 0.5}
+"""The test success whose first arrival the learning-speed table reports, per base: a description
+chosen after the curves were seen (part A's teachers' runs rise sooner; part B's runs end near
+0.55, so 0.7 is never reached there), so it decides no claim."""
+
+
+def early(base: str) -> float:
+    """The base's :data:`EARLY` threshold (the default base's for a base without one)."""
+    return EARLY.get(base, EARLY[DEFAULT_BASE])
 NAMES = {"test": "test", "test_racetrack": "test racetrack", "held_out": "held-out", "racetrack": "held-out racetrack",
          REWARD: "student reward"}
 
@@ -105,8 +113,9 @@ def fmt(estimate: Estimate, digits: int = 2) -> str:
 
 
 def code_lines(study: Study, allow_mixed: bool) -> list[str]:
-    """The commits the runs name; a ``SummaryError`` when their trainer code differs or a run
-    names no clean commit, unless ``allow_mixed``."""
+    """The commits the runs name; a ``SummaryError`` when their trainer code differs, cannot be
+    compared (a commit this repository lacks, whose run kept no fingerprint) or a run names no
+    clean commit, unless ``allow_mixed``."""
     runs = [run for runs in study.runs.values() for run in runs]
     commits: dict[str | None, list[StudyRun]] = {}
     for run in runs:
@@ -115,11 +124,17 @@ def code_lines(study: Study, allow_mixed: bool) -> list[str]:
              + (f", {sum(r.source.dirty is not False for r in group)} of them from a tree with uncommitted "
                 f"trainer changes (or unknown)" if any(r.source.dirty is not False for r in group) else "")
              for commit, group in commits.items()]
-    known = [commit for commit in commits if commit is not None]
+    fingerprints = {commit: trainer_fingerprint(commit) or next((r.source.trainer for r in group if r.source.trainer),
+                                                                None)
+                    for commit, group in commits.items() if commit is not None}
     problems = []
     if None in commits or any(run.source.dirty is not False for run in runs):
         problems.append("some runs name no commit, or ran on a tree with uncommitted trainer changes")
-    if known and any(not same_trainer_code(known[0], commit) for commit in known[1:]):
+    unknown = [commit for commit, fingerprint in fingerprints.items() if fingerprint is None]
+    if unknown:
+        problems.append(f"some runs name commits this repository does not have ({', '.join(c[:12] for c in unknown)}) "
+                        "and keep no fingerprint of their trainer code, so it cannot be compared")
+    if len({fingerprint for fingerprint in fingerprints.values() if fingerprint is not None}) > 1:
         problems.append("the runs come from commits whose trainer code (amtc/, configs/, pyproject.toml) differs")
     if problems and not allow_mixed:
         raise SummaryError("; ".join(problems) + ":\n" + "\n".join(lines)
@@ -149,15 +164,15 @@ def condition_table(study: Study, names: Sequence[str], options: Options) -> lis
 
 
 def arrival_table(study: Study, names: Sequence[str], options: Options) -> list[str]:
-    """Per condition: where each run's test success first reached :data:`EARLY`, in env steps
-    and episodes (medians, and every seed's), and how many runs never did."""
-    columns = options.columns
-    lines = [f"| condition | env steps to {EARLY} (median) | episodes to {EARLY} (median) | env steps, each seed "
+    """Per condition: where each run's test success first reached the base's :data:`EARLY`, in
+    env steps and episodes (medians, and every seed's), and how many runs never did."""
+    columns, threshold = options.columns, early(options.base)
+    lines = [f"| condition | env steps to {threshold} (median) | episodes to {threshold} (median) | env steps, each seed "
              "| never reached |", "|---|---:|---:|---|---:|"]
     for name in names:
         runs = study.runs[name]
-        steps = [run.first_reaching(columns.test, EARLY, columns.env_steps) for run in runs]
-        episodes = [run.first_reaching(columns.test, EARLY, columns.episodes) for run in runs]
+        steps = [run.first_reaching(columns.test, threshold, columns.env_steps) for run in runs]
+        episodes = [run.first_reaching(columns.test, threshold, columns.episodes) for run in runs]
         never = sum(math.isinf(value) for value in steps)
         each = ", ".join(_arrival(value) for value in steps) or "-"
         lines.append(f"| {name} | {_arrival(_median(steps))} | {_arrival(_median(episodes))} "
@@ -230,6 +245,33 @@ def improvement_table(comparisons: Comparisons, names: Sequence[str]) -> list[st
     return lines
 
 
+def harder_set(study: Study, comparisons: Comparisons, names: Sequence[str], options: Options) -> list[str]:
+    """The harder set (the base's ``eval.hard_*``, evaluated once, at each run's end): IQM [CI] per
+    condition and P(X > Y) for every pair, all at each run's end; empty when no run has it. It
+    decides no claim (the claims were fixed on the test set); it shows whether a ceiling on the
+    test goals hides a difference."""
+    column = options.columns.hard
+    runs = [run for name in names for run in study.runs[name]]
+    if not any((~np.isnan(run.column(column))).any() for run in runs):
+        return []
+    sets = sorted({(run.config.eval.hard_min_distance, run.config.eval.hard_max_distance,
+                    run.config.eval.hard_max_steps, run.config.eval.hard_goals) for run in runs})
+    described = "; ".join(f"{goals} goals {low:g}-{high:g} m away, {steps} steps an attempt"
+                          for low, high, steps, goals in sets)
+    lines = ["## The harder set (descriptive)", "",
+             f"One evaluation at each run's end on a harder set ({described}, fresh layouts): whether a "
+             "ceiling on the test goals hides a difference. It decides no claim. IQM [CI] per condition, and "
+             "P(X > Y) at each run's end (equal episodes, for every pair).", "",
+             "| condition | seeds | harder set |", "|---|---|---|"]
+    for name in names:
+        estimate = interval(scores(study, name, "hard", EPISODES, None, options.columns), resamples=options.resamples)
+        lines.append(f"| {name} | {len(study.runs[name])} | {fmt(estimate)} |")
+    lines += ["", "| X over Y | P(X > Y), harder set |", "|---|---|"]
+    lines += [f"| {better} over {worse} | {fmt(comparisons.get(better, worse, 'hard', EPISODES).estimate)} |"
+              for better, worse in success_pairs(names)]
+    return lines + [""]
+
+
 def claim_row(claim: Claim, comparisons: Comparisons) -> tuple[str, str]:
     """(the table row, the answer) of one claim."""
     outcomes, deciding, beside = [], [], []
@@ -287,8 +329,9 @@ def summary_markdown(study: Study, names: Sequence[str], teachers: dict[str, boo
               "shortest run of either condition reached) when one side has no teachers, else at equal episodes "
               "(each run's end).", "",
               *improvement_table(comparisons, names), "",
+              *harder_set(study, comparisons, names, options),
               "## How soon each condition learns (descriptive)", "",
-              f"Where each run's test success first reached {EARLY} (evaluations every "
+              f"Where each run's test success first reached {early(options.base)} (evaluations every "
               f"{_evaluation_every(study)} episodes), runs that never did counted as later than any that did. "
               "This table was added after the curves were seen, to describe them; it decides no claim.", "",
               *arrival_table(study, names, options), "",

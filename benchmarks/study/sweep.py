@@ -4,10 +4,12 @@
     python -m benchmarks.study.sweep --list-conditions                 # each condition and its overrides
     python -m benchmarks.study.sweep --out runs/x --conditions 1x4 no-bc --seeds 0-1 --results none
     python -m benchmarks.study.sweep --out runs/paper --presets 1-teacher no-curriculum   # paper presets, on a GPU
+    python -m benchmarks.study.sweep --out runs/noise --conditions 1x4 --vary game.start_noise=0.1,0.5 --results none
 
 A condition is a set of overrides of one base preset (``--base``, default ``default``), defined
 once in ``benchmarks/study/conditions.py``; ``--presets`` runs whole presets instead, each as it
-is. Every run is ``python -m amtc.train --config BASE --out OUT/CONDITION/seedK`` with the
+is; ``--vary KEY=V1,V2,...`` runs each condition once per value, a condition of its own
+(``1x4+start_noise=0.1``). Every run is ``python -m amtc.train --config BASE --out OUT/CONDITION/seedK`` with the
 condition's overrides, then the ``--override`` ones (the same for every condition), then the
 sweep's own: ``seed=K``, ``threads=1``, ``log.progress_bar=false`` and, with ``--env-steps``,
 ``env_steps=BUDGET episodes=BUDGET`` (an episode takes at least one env step, so the budget is
@@ -23,7 +25,7 @@ starts again. A run whose trainer exits 0 short of its end is a failure. A folde
 config differs from the one the sweep would run is an error, never overwritten.
 
 With ``--results DIR`` (the study's default: ``benchmarks/results/study/arena`` for the default
-base, when no ``--override`` or ``--env-steps`` changes its runs; ``none`` for no results) each
+base, when no ``--override``, ``--vary`` or ``--env-steps`` changes its runs; ``none`` for no results) each
 finished run's ``metrics.csv``, ``config.yaml`` and ``trials.csv`` are copied to
 ``DIR/CONDITION/seedK/`` as it finishes, with a ``command.txt`` naming the commit and the command
 that reproduces it (``benchmarks/study/committed.py``); a run whose copy there is finished counts
@@ -78,6 +80,7 @@ from benchmarks.study.conditions import (
     listing,
     preset_conditions,
     study_condition,
+    varied,
 )
 from benchmarks.study.runs import COMMITTED, REPO, Job, RunReport, job_state, pending_runs, short_of_budget
 from benchmarks.study.stats import read_metrics
@@ -411,6 +414,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--env-steps", type=int, default=None,
                         help="budget per run in env steps, teachers' and student's together (default: none, "
                              "every run runs its config's episodes)")
+    parser.add_argument("--vary", default=None, metavar="KEY=V1,V2,...",
+                        help="run each condition once per value of KEY, each a condition of its own named "
+                             "CONDITION+LEAF=VALUE (e.g. --conditions 1x4 --vary game.start_noise=0.1,0.5: "
+                             "1x4+start_noise=0.1 and 1x4+start_noise=0.5)")
     parser.add_argument("--override", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                         help="more overrides for every condition, after the condition's own (one or more, "
                              "repeatable: --override a=1 b=2 --jobs 1 --override c=3)")
@@ -418,7 +425,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="commit each finished run's small files to DIR/CONDITION/seedK and count a run "
                              "finished there as done; 'none' for no results (default: the base's study folder, "
                              f"{', '.join(f'{b}: {d}' for b, d in STUDY_RESULTS.items())}, when no --override, "
-                             "--env-steps or --presets changes the runs; else none)")
+                             "--vary, --env-steps or --presets changes the runs; else none)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                         help="runs at a time, local backend (default: cores)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
@@ -440,25 +447,33 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def chosen_conditions(args: argparse.Namespace) -> list[Condition]:
-    """The conditions the options name: whole presets, or the study's (all by default)."""
+    """The conditions the options name: whole presets, or the study's (all by default), each
+    once per ``--vary`` value."""
     if args.presets is not None:
         if args.base is not None:
             raise SweepError("--base is for --conditions; --presets runs each preset as it is")
-        return preset_conditions(args.presets)
+        conditions = preset_conditions(args.presets)
+    else:
+        try:
+            conditions = [study_condition(name) for name in args.conditions or base_conditions(args.base or DEFAULT_BASE)]
+        except KeyError as error:
+            raise SweepError(error.args[0]) from None
+    if args.vary is None:
+        return conditions
     try:
-        return [study_condition(name) for name in args.conditions or base_conditions(args.base or DEFAULT_BASE)]
-    except KeyError as error:
-        raise SweepError(error.args[0]) from None
+        return varied(conditions, args.vary)
+    except ValueError as error:
+        raise SweepError(str(error)) from None
 
 
 def results_folder(args: argparse.Namespace) -> Path | None:
     """Where the runs are committed: ``--results``, else the base's study folder when the runs
-    are the study's (no ``--presets``, ``--override`` or ``--env-steps``), else nowhere."""
+    are the study's (no ``--presets``, ``--vary``, ``--override`` or ``--env-steps``), else nowhere."""
     if args.results == NO_RESULTS:
         return None
     if args.results is not None:
         return Path(args.results)
-    if args.presets is not None or args.override or args.env_steps is not None:
+    if args.presets is not None or args.vary is not None or args.override or args.env_steps is not None:
         return None
     folder = STUDY_RESULTS.get(args.base or DEFAULT_BASE)
     return None if folder is None else REPO / folder
