@@ -7,11 +7,10 @@ import shlex
 import subprocess
 
 import pytest
-
 from study_runs import COMMIT, write_run_files, write_study_run
 
-from amtc.experiment.config import config_to_dict, load_config, read_config
 import benchmarks.study.committed as committed_module
+from amtc.experiment.config import config_to_dict, load_config, read_config
 from benchmarks.study.committed import COMMAND_FILE, TRAINER_PATHS, Source, publish, read_source
 from benchmarks.study.conditions import study_condition
 from benchmarks.study.runs import COMMITTED, job_state
@@ -58,6 +57,25 @@ def test_a_finished_run_is_committed_as_it_finishes_with_the_command_that_reprod
     rebuilt = load_config(command[4], command[7:])
     assert config_to_dict(rebuilt) == config_to_dict(read_config(job.results / "config.yaml"))
     assert job_state(job) == COMMITTED
+
+
+def test_once_committed_a_finished_run_keeps_only_its_newest_checkpoint(tmp_path, capsys):
+    kept, failed = study_jobs(tmp_path, ["1x4", "no-bc"])
+
+    def two_checkpoints(job):
+        (job.path / "checkpoints").mkdir(parents=True)
+        for episode in (600, 720):
+            (job.path / "checkpoints" / f"episode_{episode:08d}.pt").write_bytes(b"weights")
+            (job.path / "checkpoints" / f"episode_{episode:08d}.pt.sha256").write_text("sum")
+
+    runner = FinishingRunner(check=two_checkpoints)
+    failed.results.parent.mkdir(parents=True)
+    failed.results.write_text("a file where the folder should go")
+    _run_locally([kept, failed], 1, False, runner=runner, on_finished=committer(SOURCE))
+    assert sorted(p.name for p in (kept.path / "checkpoints").iterdir()) == ["episode_00000720.pt",
+                                                                             "episode_00000720.pt.sha256"]
+    assert len(list((failed.path / "checkpoints").iterdir())) == 4  # not committed: everything stays
+    assert "no-bc seed 0 finished, but its results were not committed" in capsys.readouterr().err
 
 
 def test_on_a_fresh_machine_only_the_runs_not_committed_are_run_and_nothing_committed_is_lost(tmp_path):
@@ -120,7 +138,8 @@ def test_read_source_of_a_run_without_command_txt_is_unknown(tmp_path):
 
 def test_the_trainer_fingerprint_is_equal_exactly_for_commits_with_the_same_trainer_code(tmp_path):
     def git(*arguments):
-        return subprocess.run(["git", *arguments], cwd=tmp_path, check=True, capture_output=True, text=True).stdout.strip()
+        done = subprocess.run(["git", *arguments], cwd=tmp_path, check=True, capture_output=True, text=True)
+        return done.stdout.strip()
 
     git("init", "-q")
     assert TRAINER_PATHS == ("amtc", "configs", "pyproject.toml")

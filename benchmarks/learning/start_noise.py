@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
-    text = [f"# The default student against imperfect resets (`game.start_noise`)\n",
+    text = ["# The default student against imperfect resets (`game.start_noise`)\n",
             f"Final success of each run (the mean of its last {LAST} evaluations, every 40 episodes), "
             f"trained with the student's start moved up to the noise in m and in rad from the teacher's; "
             f"evaluated from exact starts. Noise 0: the study's part A `1x4` runs.\n",

@@ -121,6 +121,21 @@ def newest_checkpoint(job: Job) -> int:
     return max(episodes, default=0)
 
 
+def drop_older_checkpoints(job: Job) -> list[Path]:
+    """Delete a finished run's checkpoints but its newest; returns the files deleted. The trainer
+    keeps two (a torn newest leaves one to resume from); once the run is finished and committed
+    the older one serves nothing, and in the random layout a checkpoint holds the replay buffers
+    (2.5-3.6 GB). The newest stays, for ``amtc.evaluate`` and ``--resume DIR episodes=N``."""
+    newest = newest_checkpoint(job)
+    deleted = []
+    for file in sorted((job.path / CHECKPOINT_DIR).glob("episode_*.pt*")):
+        match = re.fullmatch(r"episode_(\d+)\.pt(\.sha256)?", file.name)
+        if match and int(match.group(1)) < newest:
+            file.unlink()
+            deleted.append(file)
+    return deleted
+
+
 def short_of_budget(job: Job) -> str:
     """Why a run whose trainer exited 0 is not finished, or "" when it is: a run below its
     budget is never done."""

@@ -167,8 +167,8 @@ def arrival_table(study: Study, names: Sequence[str], options: Options) -> list[
     """Per condition: where each run's test success first reached the base's :data:`EARLY`, in
     env steps and episodes (medians, and every seed's), and how many runs never did."""
     columns, threshold = options.columns, early(options.base)
-    lines = [f"| condition | env steps to {threshold} (median) | episodes to {threshold} (median) | env steps, each seed "
-             "| never reached |", "|---|---:|---:|---|---:|"]
+    lines = [f"| condition | env steps to {threshold} (median) | episodes to {threshold} (median) "
+             "| env steps, each seed | never reached |", "|---|---:|---:|---|---:|"]
     for name in names:
         runs = study.runs[name]
         steps = [run.first_reaching(columns.test, threshold, columns.env_steps) for run in runs]

@@ -82,7 +82,16 @@ from benchmarks.study.conditions import (
     study_condition,
     varied,
 )
-from benchmarks.study.runs import COMMITTED, REPO, Job, RunReport, job_state, pending_runs, short_of_budget
+from benchmarks.study.runs import (
+    COMMITTED,
+    REPO,
+    Job,
+    RunReport,
+    drop_older_checkpoints,
+    job_state,
+    pending_runs,
+    short_of_budget,
+)
 from benchmarks.study.stats import read_metrics
 from benchmarks.study.sweep_errors import SweepError, parent_death_signal, trainer_environment, trainer_failure
 
@@ -454,8 +463,9 @@ def chosen_conditions(args: argparse.Namespace) -> list[Condition]:
             raise SweepError("--base is for --conditions; --presets runs each preset as it is")
         conditions = preset_conditions(args.presets)
     else:
+        names = args.conditions or base_conditions(args.base or DEFAULT_BASE)
         try:
-            conditions = [study_condition(name) for name in args.conditions or base_conditions(args.base or DEFAULT_BASE)]
+            conditions = [study_condition(name) for name in names]
         except KeyError as error:
             raise SweepError(error.args[0]) from None
     if args.vary is None:
@@ -519,8 +529,9 @@ def _check_out(out: Path) -> None:
 
 def committer(source: Source) -> Callable[[Job], None]:
     """What the sweep calls on each finished run: copy its small files to its results folder
-    (``committed.publish``). A copy that fails is reported and left to the next invocation, which
-    copies every finished run not yet committed before it runs anything."""
+    (``committed.publish``), then delete its checkpoints but the newest (``drop_older_checkpoints``).
+    A copy that fails is reported and left to the next invocation, which copies every finished
+    run not yet committed before it runs anything; its checkpoints stay until it is committed."""
     def commit(job: Job) -> None:
         if job.results is None:
             return
@@ -531,6 +542,10 @@ def committer(source: Source) -> Callable[[Job], None]:
                   f"the next run of this command commits them", file=sys.stderr)
             return
         print(f"commit  {job.name} to {job.results}")
+        try:
+            drop_older_checkpoints(job)
+        except OSError as error:
+            print(f"warning: {job.name}: its older checkpoints were not deleted: {error}", file=sys.stderr)
 
     return commit
 
