@@ -173,6 +173,26 @@ def test_failed_runs_are_reported_and_the_others_still_run(jobs):
     assert run_state(jobs[1]) == "new"
 
 
+def test_after_a_run_finds_the_disk_full_the_queued_runs_are_not_started(jobs):
+    class DiskFills(FakeRunner):
+        def __call__(self, job, command):
+            if (job.preset, job.seed) != ("no-curriculum", 0):
+                return super().__call__(job, command)
+            job.log.parent.mkdir(parents=True, exist_ok=True)
+            job.log.write_text(f"error: cannot write {job.path}/checkpoints/episode_00000100.pt: "
+                               "No space left on device\n")
+            return 2
+
+    runner = DiskFills()
+    result = run_sweep(jobs, runner, workers=1)
+    assert [(j.preset, j.seed) for j in result.succeeded] == [("1-teacher", 0)]
+    assert [(j.preset, j.seed, code) for j, code in result.failed] == [
+        ("no-curriculum", 0, 2), ("1-teacher", 1, 1), ("no-curriculum", 1, 1)]
+    assert "No space left on device" in result.errors[jobs[1]]
+    assert result.errors[jobs[2]].startswith("not started: an earlier run found the disk full")
+    assert len(runner.calls) == 1 and [run_state(job) for job in jobs[2:]] == ["new", "new"]
+
+
 def test_record_keeps_every_command_and_refuses_another_budget(tmp_path):
     base = {"commands": ["python -m benchmarks.study.sweep a"], "env_steps": BUDGET, "overrides": list(COMMON),
             "conditions": ["1-teacher"], "seeds": [0, 1]}

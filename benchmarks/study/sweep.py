@@ -21,7 +21,9 @@ A run folder is finished when its ``metrics.csv`` reaches its episodes (or budge
 checkpoint; finished runs are skipped, so re-running the same command resumes a stopped sweep.
 An unfinished run is resumed with ``python -m amtc.train --resume DIR`` when the trainer has that
 option and the run has a checkpoint, else its files are deleted (under its ``run.lock``) and it
-starts again. A run whose trainer exits 0 short of its end is a failure. A folder whose saved
+starts again. A run whose trainer exits 0 short of its end is a failure. After a run fails for a
+full disk, the queued ones are not started (reported ``not started``). Once a finished run is
+committed, its checkpoints but the newest are deleted (a ``cpu-random`` checkpoint is 1.9-3.6 GB). A folder whose saved
 config differs from the one the sweep would run is an error, never overwritten.
 
 With ``--results DIR`` (the study's default: ``benchmarks/results/study/arena`` for the default
@@ -53,6 +55,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import errno
 import json
 import os
 import platform
@@ -98,6 +101,9 @@ from benchmarks.study.sweep_errors import SweepError, parent_death_signal, train
 DEFAULT_SEEDS = "0-4"
 SWEEP_FILE = "sweep.json"
 SWEEP_LOCK = "sweep.lock"
+DISK_FULL = os.strerror(errno.ENOSPC)
+"""What a trainer's error line says when the disk is full (``No space left on device``)."""
+DISK_FULL_SKIP = "not started: an earlier run found the disk full; free some space and run the same command again"
 NO_RESULTS = "none"
 """``--results none``: commit nothing."""
 RESERVED_KEYS = ("seed", "env_steps", "episodes", "threads", "log.progress_bar")
@@ -291,24 +297,38 @@ def run_sweep(jobs: Sequence[Job], runner: Runner, *, workers: int, resume_suppo
     """Run the jobs not yet finished, ``workers`` at a time.
 
     Unfinished runs are resumed (see ``runs.can_resume``) or deleted and started over. A job fails
-    when its command exits non-zero, or exits 0 with its run short of the budget. ``on_done``
+    when its command exits non-zero, or exits 0 with its run short of the budget. Once a run fails
+    for a full disk, the queued ones are not started (they would fail the same way): each fails
+    with :data:`DISK_FULL_SKIP`, and the same command resumes them once there is room. ``on_done``
     gets the job, its exit status and its error ("" when it succeeded). On KeyboardInterrupt
     the runner's ``stop()`` (when it has one) ends the running jobs, queued ones are dropped,
     and the interrupt is raised again."""
     check_jobs(workers)
     finished, todo = pending_runs(jobs, resume_supported)
     result = SweepResult(skipped=finished, succeeded=[], failed=[], errors={})
+    disk_full = threading.Event()
+
+    def run_unless_disk_full(job: Job, command: list[str]) -> tuple[int, str]:
+        """The job's exit status and error, judged in its worker thread, so that a full disk
+        stops the next queued run from starting."""
+        if disk_full.is_set():
+            return 1, DISK_FULL_SKIP
+        code = runner(job, command)
+        error = trainer_failure(code, job.log) if code != 0 else short_of_budget(job)
+        if code != 0 and DISK_FULL in error:
+            disk_full.set()
+        return code, error
+
     executor = ThreadPoolExecutor(max_workers=workers)
     try:
         futures = {}
         for job, command, how in todo:
-            futures[executor.submit(runner, job, command)] = job
+            futures[executor.submit(run_unless_disk_full, job, command)] = job
             if on_start is not None:
                 on_start(job, how)
         for future in as_completed(futures):
             job = futures[future]
-            code = future.result()
-            error = trainer_failure(code, job.log) if code != 0 else short_of_budget(job)
+            code, error = future.result()
             if error:
                 result.failed.append((job, code))
                 result.errors[job] = error
