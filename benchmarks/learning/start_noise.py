@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from amtc.experiment.files import atomic_write_bytes
+from benchmarks.study.conditions import study_condition, varied
 from benchmarks.study.runs import REPO
 from benchmarks.study.study_folder import COLUMNS, StudyRun, read_study
 from benchmarks.study.summary import LAST
@@ -38,8 +39,9 @@ MEASURES = {"held-out": COLUMNS.held_out, "test": COLUMNS.test, "held-out racetr
 
 
 def condition(noise: float) -> str:
-    """The sweep's folder name for a noise level (``--vary game.start_noise=...``)."""
-    return "1x4" if noise == 0 else f"1x4+start_noise={noise:g}"
+    """The sweep's folder name for a noise level: ``1x4``, else its ``--vary game.start_noise=...`` name."""
+    default = study_condition("1x4")
+    return default.name if noise == 0 else varied([default], f"game.start_noise={noise:g}")[0].name
 
 
 def read_runs(results: Path, seeds: list[int], exact: Path = EXACT_RESETS
@@ -60,6 +62,11 @@ def read_runs(results: Path, seeds: list[int], exact: Path = EXACT_RESETS
     return runs, missing
 
 
+def final_scores(runs: list[StudyRun], column: str) -> list[float]:
+    """Each run's figure: the mean of its last :data:`LAST` evaluations of ``column``."""
+    return [run.final(column, COLUMNS.episodes, window=LAST) for run in runs]
+
+
 def table(runs: dict[float, list[StudyRun]]) -> str:
     header = ["start noise (m, rad)", "seeds"]
     for measure in MEASURES:
@@ -68,7 +75,7 @@ def table(runs: dict[float, list[StudyRun]]) -> str:
     for noise, chosen in runs.items():
         cells = [f"{noise:g}", " ".join(str(run.seed) for run in chosen) or "-"]
         for column in MEASURES.values():
-            finals = [run.final(column, COLUMNS.episodes, window=LAST) for run in chosen]
+            finals = final_scores(chosen, column)
             cells += [" / ".join(f"{value:.2f}" for value in finals) or "-",
                       f"{statistics.median(finals):.2f}" if finals else "-"]
         lines.append("| " + " | ".join(cells) + " |")
@@ -82,9 +89,9 @@ def draw(path: Path, runs: dict[float, list[StudyRun]]) -> None:
     import matplotlib.pyplot as plt
 
     figure, (final_ax, curve_ax) = plt.subplots(1, 2, figsize=(11, 4))
+    levels = [noise for noise, chosen in runs.items() if chosen]
     for label, column in MEASURES.items():
-        levels = [noise for noise, chosen in runs.items() if chosen]
-        finals = [[run.final(column, COLUMNS.episodes, window=LAST) for run in runs[noise]] for noise in levels]
+        finals = [final_scores(runs[noise], column) for noise in levels]
         line, = final_ax.plot(levels, [statistics.median(values) for values in finals], marker="o", label=label)
         for noise, values in zip(levels, finals):
             final_ax.scatter([noise] * len(values), values, color=line.get_color(), alpha=0.35, s=14)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from amtc.experiment.config import Config, config_to_dict, load_config, read_config
+from amtc.experiment.files import checksum_path
 from amtc.experiment.run_dir import CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, METRICS_FILE, RunLock, RunLockedError
 from benchmarks.study.stats import read_metrics
 from benchmarks.study.sweep_errors import SweepError
@@ -114,25 +115,30 @@ def last_row(folder: Path) -> tuple[float, float] | None:
     return float(episodes[-1]), float(steps[-1])
 
 
+def checkpoints(job: Job) -> list[tuple[int, Path]]:
+    """(episode, path) of the run's checkpoints (by their file names), oldest first."""
+    return sorted((int(match.group(1)), file) for file in (job.path / CHECKPOINT_DIR).glob("episode_*.pt")
+                  if (match := re.fullmatch(r"episode_(\d+)\.pt", file.name)))
+
+
 def newest_checkpoint(job: Job) -> int:
     """The episode of the run's newest checkpoint (by its file name), 0 when it has none."""
-    episodes = [int(match.group(1)) for file in (job.path / CHECKPOINT_DIR).glob("episode_*.pt")
-                if (match := re.fullmatch(r"episode_(\d+)\.pt", file.name))]
-    return max(episodes, default=0)
+    found = checkpoints(job)
+    return found[-1][0] if found else 0
 
 
 def drop_older_checkpoints(job: Job) -> list[Path]:
-    """Delete a finished run's checkpoints but its newest; returns the files deleted. The trainer
-    keeps two (a torn newest leaves one to resume from); once the run is finished and committed
-    the older one serves nothing, and in the random layout a checkpoint holds the replay buffers
-    (2.5-3.6 GB). The newest stays, for ``amtc.evaluate`` and ``--resume DIR episodes=N``."""
-    newest = newest_checkpoint(job)
+    """Delete a finished run's checkpoints but its newest, each with its checksum file; returns
+    the files deleted. The trainer keeps two (a torn newest leaves one to resume from); once the
+    run is finished and committed the older one serves nothing, and in the random layout a
+    checkpoint holds the replay buffers (1.9-3.6 GB). The newest stays, for ``amtc.evaluate``
+    and ``--resume DIR episodes=N``."""
     deleted = []
-    for file in sorted((job.path / CHECKPOINT_DIR).glob("episode_*.pt*")):
-        match = re.fullmatch(r"episode_(\d+)\.pt(\.sha256)?", file.name)
-        if match and int(match.group(1)) < newest:
-            file.unlink()
-            deleted.append(file)
+    for _, old in checkpoints(job)[:-1]:
+        for file in (old, checksum_path(old)):
+            if file.exists():
+                file.unlink()
+                deleted.append(file)
     return deleted
 
 

@@ -72,12 +72,13 @@ EARLY = {DEFAULT_BASE: 0.7, "cpu-random": 0.5}
 chosen after the curves were seen (part A's teachers' runs rise sooner; part B's runs end near
 0.55, so 0.7 is never reached there), so it decides no claim."""
 
+NAMES = {"test": "test", "test_racetrack": "test racetrack", "held_out": "held-out", "racetrack": "held-out racetrack",
+         REWARD: "student reward"}
+
 
 def early(base: str) -> float:
     """The base's :data:`EARLY` threshold (the default base's for a base without one)."""
     return EARLY.get(base, EARLY[DEFAULT_BASE])
-NAMES = {"test": "test", "test_racetrack": "test racetrack", "held_out": "held-out", "racetrack": "held-out racetrack",
-         REWARD: "student reward"}
 
 
 class SummaryError(UserError):
@@ -112,6 +113,12 @@ def fmt(estimate: Estimate, digits: int = 2) -> str:
     return f"{estimate.value:.{digits}f} [{estimate.low:.{digits}f}, {estimate.high:.{digits}f}]"
 
 
+def _fingerprint(commit: str, runs: Sequence[StudyRun]) -> str | None:
+    """The trainer fingerprint of ``commit``: from git when this repository has the commit, else
+    the one its runs kept in ``command.txt`` (None when neither can say)."""
+    return trainer_fingerprint(commit) or next((run.source.trainer for run in runs if run.source.trainer), None)
+
+
 def code_lines(study: Study, allow_mixed: bool) -> list[str]:
     """The commits the runs name; a ``SummaryError`` when their trainer code differs, cannot be
     compared (a commit this repository lacks, whose run kept no fingerprint) or a run names no
@@ -124,9 +131,7 @@ def code_lines(study: Study, allow_mixed: bool) -> list[str]:
              + (f", {sum(r.source.dirty is not False for r in group)} of them from a tree with uncommitted "
                 f"trainer changes (or unknown)" if any(r.source.dirty is not False for r in group) else "")
              for commit, group in commits.items()]
-    fingerprints = {commit: trainer_fingerprint(commit) or next((r.source.trainer for r in group if r.source.trainer),
-                                                                None)
-                    for commit, group in commits.items() if commit is not None}
+    fingerprints = {commit: _fingerprint(commit, group) for commit, group in commits.items() if commit is not None}
     problems = []
     if None in commits or any(run.source.dirty is not False for run in runs):
         problems.append("some runs name no commit, or ran on a tree with uncommitted trainer changes")

@@ -9,9 +9,10 @@
 A condition is a set of overrides of one base preset (``--base``, default ``default``), defined
 once in ``benchmarks/study/conditions.py``; ``--presets`` runs whole presets instead, each as it
 is; ``--vary KEY=V1,V2,...`` runs each condition once per value, a condition of its own
-(``1x4+start_noise=0.1``). Every run is ``python -m amtc.train --config BASE --out OUT/CONDITION/seedK`` with the
-condition's overrides, then the ``--override`` ones (the same for every condition), then the
-sweep's own: ``seed=K``, ``threads=1``, ``log.progress_bar=false`` and, with ``--env-steps``,
+(``1x4+start_noise=0.1``). Every run is ``python -m amtc.train --config BASE --out
+OUT/CONDITION/seedK`` with the condition's overrides, then the ``--override`` ones (the same for
+every condition), then the sweep's own: ``seed=K``, ``threads=1``, ``log.progress_bar=false``
+and, with ``--env-steps``,
 ``env_steps=BUDGET episodes=BUDGET`` (an episode takes at least one env step, so the budget is
 then what stops every run: the same steps for every condition, teachers' included). Without
 ``--env-steps`` every run runs its config's episodes. Each run's output goes to
@@ -23,12 +24,13 @@ An unfinished run is resumed with ``python -m amtc.train --resume DIR`` when the
 option and the run has a checkpoint, else its files are deleted (under its ``run.lock``) and it
 starts again. A run whose trainer exits 0 short of its end is a failure. After a run fails for a
 full disk, the queued ones are not started (reported ``not started``). Once a finished run is
-committed, its checkpoints but the newest are deleted (a ``cpu-random`` checkpoint is 1.9-3.6 GB). A folder whose saved
-config differs from the one the sweep would run is an error, never overwritten.
+committed, its checkpoints but the newest are deleted (a ``cpu-random`` checkpoint is 1.9-3.6
+GB). A folder whose saved config differs from the one the sweep would run is an error, never
+overwritten.
 
 With ``--results DIR`` (the study's default: ``benchmarks/results/study/arena`` for the default
-base, when no ``--override``, ``--vary`` or ``--env-steps`` changes its runs; ``none`` for no results) each
-finished run's ``metrics.csv``, ``config.yaml`` and ``trials.csv`` are copied to
+base, when no ``--override``, ``--vary`` or ``--env-steps`` changes its runs; ``none`` for no
+results) each finished run's ``metrics.csv``, ``config.yaml`` and ``trials.csv`` are copied to
 ``DIR/CONDITION/seedK/`` as it finishes, with a ``command.txt`` naming the commit and the command
 that reproduces it (``benchmarks/study/committed.py``); a run whose copy there is finished counts
 as done, so on a fresh machine, where OUT is gone, the sweep runs only the missing ones.
