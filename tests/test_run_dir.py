@@ -407,3 +407,19 @@ def test_pruning_keeps_the_newest_checkpoints_by_episode_number(tmp_path):
     assert [episode for episode, _ in run.checkpoint_files()] == [99_999_999, 100_000_000]
     assert not (run.checkpoints / "episode_99999998.pt.sha256").exists()
     run.close()
+
+
+def test_a_finished_run_can_be_pruned_to_its_newest_checkpoint_without_opening_it(tmp_path):
+    from amtc.experiment.checkpoint import prune_checkpoint_folder
+
+    run = RunDir.create(tmp_path / "run", _config())
+    for episode in (100, 200, 300):
+        atomic_torch_save_checksummed({"episode": episode}, run.checkpoint_path(episode))
+    run.close()
+    folder = tmp_path / "run" / "checkpoints"
+    deleted = prune_checkpoint_folder(folder, kept=1)
+    assert sorted(path.name for path in deleted) == ["episode_00000100.pt", "episode_00000100.pt.sha256",
+                                                     "episode_00000200.pt", "episode_00000200.pt.sha256"]
+    assert sorted(path.name for path in folder.iterdir()) == ["episode_00000300.pt", "episode_00000300.pt.sha256"]
+    with pytest.raises(ValueError, match="kept must be >= 1"):
+        prune_checkpoint_folder(folder, kept=0)

@@ -469,7 +469,7 @@ class RunDir:
             raise RunExistsError(f"{path} exists and is not a folder; pick another --out")
         if not path.is_dir():
             return False
-        checkpoints = _checkpoint_files(path / CHECKPOINT_DIR)
+        checkpoints = checkpoint_files(path / CHECKPOINT_DIR)
         has_config = (path / CONFIG_FILE).is_file()
         if checkpoints and has_config:
             raise RunExistsError(
@@ -565,7 +565,7 @@ class RunDir:
 
     def checkpoint_files(self) -> list[tuple[int, Path]]:
         """(episode, path) of every checkpoint, oldest first (by episode, not by name)."""
-        return _checkpoint_files(self.checkpoints)
+        return checkpoint_files(self.checkpoints)
 
     def latest_checkpoint(self) -> tuple[int, Path] | None:
         """The (episode, path) of the newest checkpoint, or None when there is none."""
@@ -573,7 +573,10 @@ class RunDir:
         return found[-1] if found else None
 
 
-def _checkpoint_files(folder: Path) -> list[tuple[int, Path]]:
+def checkpoint_files(folder: Path) -> list[tuple[int, Path]]:
+    """(episode, path) of every checkpoint in a run's ``checkpoints/`` folder, oldest first (by
+    episode, not by name); public so that tools outside the trainer (the study's sweep) read a
+    run's checkpoints without opening the run."""
     if not folder.is_dir():
         return []
     found = []

@@ -36,7 +36,7 @@ import ray.cloudpickle
 from ray.exceptions import RayError
 
 import benchmarks.study.sweep_errors
-from amtc.experiment.run_dir import CHECKPOINT_DIR
+from amtc.experiment.run_dir import CHECKPOINT_DIR, checkpoint_files
 from benchmarks.study.runs import REPO, Job, RunReport, can_resume, pending_runs, short_of_budget
 from benchmarks.study.sweep_errors import SweepError, parent_death_signal, trainer_environment, trainer_failure
 
@@ -179,8 +179,8 @@ def _describe(error: RayError) -> str:
 
 
 def _newest_checkpoint(job: Job) -> str:
-    checkpoints = sorted((job.path / CHECKPOINT_DIR).glob("episode_*.pt"))
-    return checkpoints[-1].name if checkpoints else ""
+    checkpoints = checkpoint_files(job.path / CHECKPOINT_DIR)
+    return checkpoints[-1][1].name if checkpoints else ""
 
 
 def run_sweep_ray(jobs: Sequence[Job], options: RayOptions, *, resume_supported: bool,

@@ -9,16 +9,23 @@ the backend (lazily, so the core install runs without Ray), the backend imports 
 
 from __future__ import annotations
 
-import re
 import shutil
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from amtc.experiment.checkpoint import prune_checkpoint_folder
 from amtc.experiment.config import Config, config_to_dict, load_config, read_config
-from amtc.experiment.files import checksum_path
-from amtc.experiment.run_dir import CHECKPOINT_DIR, CONFIG_FILE, LOCK_FILE, METRICS_FILE, RunLock, RunLockedError
+from amtc.experiment.run_dir import (
+    CHECKPOINT_DIR,
+    CONFIG_FILE,
+    LOCK_FILE,
+    METRICS_FILE,
+    RunLock,
+    RunLockedError,
+    checkpoint_files,
+)
 from benchmarks.study.stats import read_metrics
 from benchmarks.study.sweep_errors import SweepError
 
@@ -115,15 +122,9 @@ def last_row(folder: Path) -> tuple[float, float] | None:
     return float(episodes[-1]), float(steps[-1])
 
 
-def checkpoints(job: Job) -> list[tuple[int, Path]]:
-    """(episode, path) of the run's checkpoints (by their file names), oldest first."""
-    return sorted((int(match.group(1)), file) for file in (job.path / CHECKPOINT_DIR).glob("episode_*.pt")
-                  if (match := re.fullmatch(r"episode_(\d+)\.pt", file.name)))
-
-
 def newest_checkpoint(job: Job) -> int:
     """The episode of the run's newest checkpoint (by its file name), 0 when it has none."""
-    found = checkpoints(job)
+    found = checkpoint_files(job.path / CHECKPOINT_DIR)
     return found[-1][0] if found else 0
 
 
@@ -133,13 +134,7 @@ def drop_older_checkpoints(job: Job) -> list[Path]:
     run is finished and committed the older one serves nothing, and in the random layout a
     checkpoint holds the replay buffers (1.9-3.6 GB). The newest stays, for ``amtc.evaluate``
     and ``--resume DIR episodes=N``."""
-    deleted = []
-    for _, old in checkpoints(job)[:-1]:
-        for file in (old, checksum_path(old)):
-            if file.exists():
-                file.unlink()
-                deleted.append(file)
-    return deleted
+    return prune_checkpoint_folder(job.path / CHECKPOINT_DIR, kept=1)
 
 
 def short_of_budget(job: Job) -> str:
