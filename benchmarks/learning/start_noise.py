@@ -1,7 +1,7 @@
 """Imperfect resets: the default student's held-out success against ``game.start_noise``.
 
     python -m benchmarks.study.sweep --out runs/start_noise --conditions 1x4 --vary game.start_noise=0.1,0.25,0.5 \\
-        --seeds 0-2 --jobs 2 --results benchmarks/results/learning/start_noise    # the runs (about 70 min on 2 cores)
+        --seeds 0-2 --jobs 2 --results benchmarks/results/learning/start_noise    # the runs (about 55 min on 2 cores)
     python -m benchmarks.learning.start_noise                                     # the table and figure
 
 With ``start_noise`` e > 0 the student starts each attempt up to e m and e rad away from where
