@@ -410,7 +410,7 @@ def test_pruning_keeps_the_newest_checkpoints_by_episode_number(tmp_path):
 
 
 def test_a_finished_run_can_be_pruned_to_its_newest_checkpoint_without_opening_it(tmp_path):
-    from amtc.experiment.checkpoint import prune_checkpoint_folder
+    from amtc.experiment.run_dir import prune_checkpoint_folder
 
     run = RunDir.create(tmp_path / "run", _config())
     for episode in (100, 200, 300):

@@ -22,7 +22,7 @@ import torch
 
 from amtc.experiment.config import Config, ConfigError, config_from_dict, config_to_dict
 from amtc.experiment.files import UserError, atomic_torch_save_checksummed, checksum_path, verify_checksum
-from amtc.experiment.run_dir import RunDir, checkpoint_files
+from amtc.experiment.run_dir import RunDir, prune_checkpoint_folder
 from amtc.experiment.train_state import TrainState
 from amtc.experiment.trial_log import TrialLog
 from amtc.learning.replay import buffer_state_dict
@@ -89,21 +89,6 @@ def save_checkpoint(run: RunDir, state: TrainState, agents: dict[str, TD3Agent],
 def prune_checkpoints(run: RunDir, kept: int = CHECKPOINTS_KEPT) -> None:
     """Delete all but the ``kept`` newest checkpoints, newest by episode number."""
     prune_checkpoint_folder(run.checkpoints, kept)
-
-
-def prune_checkpoint_folder(folder: Path, kept: int) -> list[Path]:
-    """Delete all but the ``kept`` newest checkpoints in ``folder``, each with its checksum file;
-    returns the files deleted. A folder, not a :class:`RunDir`, so that a finished run can be
-    pruned without opening (and locking) it, as the study's sweep does once it is committed."""
-    if kept < 1:
-        raise ValueError(f"kept must be >= 1 (a run keeps its newest checkpoint), got {kept}")
-    deleted = []
-    for _, old in checkpoint_files(folder)[:-kept]:
-        for file in (old, checksum_path(old)):
-            if file.exists():
-                file.unlink()
-                deleted.append(file)
-    return deleted
 
 
 def _read(path: Path, map_location: Any) -> dict:

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from amtc.experiment.config import Config, ConfigError, read_config, save_config
-from amtc.experiment.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, write_error
+from amtc.experiment.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, checksum_path, write_error
 
 logger = logging.getLogger(__name__)
 
@@ -585,6 +585,21 @@ def checkpoint_files(folder: Path) -> list[tuple[int, Path]]:
         if match and file.is_file():
             found.append((int(match.group(1)), file))
     return sorted(found)
+
+
+def prune_checkpoint_folder(folder: Path, kept: int) -> list[Path]:
+    """Delete all but the ``kept`` newest checkpoints in ``folder``, each with its checksum file;
+    returns the files deleted. A folder, not a :class:`RunDir`, so that a finished run can be
+    pruned without opening (and locking) it, as the study's sweep does once it is committed."""
+    if kept < 1:
+        raise ValueError(f"kept must be >= 1 (a run keeps its newest checkpoint), got {kept}")
+    deleted = []
+    for _, old in checkpoint_files(folder)[:-kept]:
+        for file in (old, checksum_path(old)):
+            if file.exists():
+                file.unlink()
+                deleted.append(file)
+    return deleted
 
 
 def _read_run_config(path: Path) -> Config:

@@ -15,7 +15,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from amtc.experiment.checkpoint import prune_checkpoint_folder
 from amtc.experiment.config import Config, config_to_dict, load_config, read_config
 from amtc.experiment.run_dir import (
     CHECKPOINT_DIR,
@@ -25,6 +24,7 @@ from amtc.experiment.run_dir import (
     RunLock,
     RunLockedError,
     checkpoint_files,
+    prune_checkpoint_folder,
 )
 from benchmarks.study.stats import read_metrics
 from benchmarks.study.sweep_errors import SweepError
