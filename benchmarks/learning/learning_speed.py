@@ -24,8 +24,9 @@ scored on the fresh test set. Who is ahead, and when?
 - **The ratio**, against the strongest peer (the highest median final test success): for each seed,
   amtc's wall time to first reach that peer's final test success divided by the peer's wall time,
   and the median over seeds. Below 1, amtc gets there first.
-- **Figure**: test success against env steps (amtc's count the teachers' steps) and against wall time,
-  each seed a thin line and the median over seeds a thick one.
+- **Figure**: test success against env steps (amtc's count the teachers' steps; a log axis, as amtc
+  takes 5-15 times the peers' steps in the same time) and against wall time, each seed a thin line
+  and the median over seeds a thick one.
 
 Each (learner, seed) lands in ``--out/raw/`` as soon as it ends (``LEARNER_seedS.csv``, its record,
 amtc's config), so an interrupted comparison goes on with the runs still missing when run again
@@ -266,9 +267,10 @@ def plot(curves: dict[str, dict[int, list[Point]]], path: Path) -> None:
             panel.axhline(threshold, color="grey", linewidth=0.8, linestyle=":")
         panel.set_xlabel(label_text)
         panel.grid(alpha=0.3)
+    panels[0].set_xscale("log")
     panels[0].set_ylabel("test success")
     panels[0].set_ylim(-0.03, 1.03)
-    panels[0].set_title("against env steps")
+    panels[0].set_title("against env steps (log scale)")
     panels[1].set_title("against wall time")
     panels[0].legend(loc="lower right", fontsize=8)
     fig.tight_layout()
