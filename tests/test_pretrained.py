@@ -31,10 +31,13 @@ def test_a_shipped_student_reaches_its_documented_success(name):
     sets = make_eval_sets(student.config, test=True)
     results = evaluate(student.actor, sets, student.config, torch.device("cpu"))
     assert set(student.info["success"]) == set(sets) >= {"train", "racetrack", "test", "test_racetrack"}
+    # Equal on the machine that wrote the file. Elsewhere float arithmetic that differs in the last bits
+    # flips goals decided at the success radius: one in the empty arena; among obstacles, where a
+    # graze or a collision amplifies the difference, up to 3 of 50 (measured on one AMD EPYC with
+    # three BLAS code paths: 0.58-0.60 against 0.64 held-out, 0.52-0.56 against 0.58 test).
+    goals_either_way = 1 if student.config.game.layout == "empty" else 4
     for set_name, documented in student.info["success"].items():
-        # Equal on the machine that wrote the file; a CPU whose float arithmetic differs in the last
-        # bits may flip a goal decided at the success radius, so one goal either way is allowed.
-        assert abs(results[set_name].success_rate - documented) <= 1 / len(sets[set_name])
+        assert abs(results[set_name].success_rate - documented) <= goals_either_way / len(sets[set_name]), set_name
 
 
 def test_the_default_student_drives_to_a_goal_in_the_gymnasium_env():
