@@ -33,8 +33,9 @@ def test_a_shipped_student_reaches_its_documented_success(name):
     assert set(student.info["success"]) == set(sets) >= {"train", "racetrack", "test", "test_racetrack"}
     # Equal on the machine that wrote the file. Elsewhere float arithmetic that differs in the last bits
     # flips goals decided at the success radius: one in the empty arena; among obstacles, where a
-    # graze or a collision amplifies the difference, up to 3 of 50 (measured on one AMD EPYC with
-    # three BLAS code paths: 0.58-0.60 against 0.64 held-out, 0.52-0.56 against 0.58 test).
+    # graze or a collision amplifies the difference, up to 3 of 50 (measured on one AMD EPYC with its
+    # default arithmetic, oneDNN off and MKL_CBWR=COMPATIBLE: 0.58-0.60 against 0.64 held-out,
+    # 0.52-0.56 against 0.58 test).
     goals_either_way = 1 if student.config.game.layout == "empty" else 4
     for set_name, documented in student.info["success"].items():
         assert abs(results[set_name].success_rate - documented) <= goals_either_way / len(sets[set_name]), set_name
