@@ -11,11 +11,13 @@ from benchmarks.learning.learning_speed import (
     AMTC,
     Point,
     first_reaching,
+    late_means,
     main,
     markdown,
     median_curve,
     read_curve,
     summarise,
+    tenths,
 )
 
 
@@ -58,11 +60,35 @@ def test_the_ratio_is_taken_against_the_peer_with_the_best_median_final_test_suc
     assert never["ratio"]["seeds"][0]["ratio"] is None and never["ratio"]["median"] is None
 
 
+def test_late_figures_average_the_evaluations_in_the_last_tenth_of_the_run():
+    points = curve((100, 10, 0.2), (880, 88, 0.9), (900, 90, 0.6), (950, 95, 0.8), (1000, 100, 0.7))
+    late = late_means(points)
+    assert late["evaluations"] == 3 and late["from_wall_time"] == 900.0  # 880 is before 0.9 * 1000
+    assert late["test"] == pytest.approx(0.7) and late["held_out"] == pytest.approx(0.7)
+    assert late["test_racetrack"] is None  # no racetrack figure in these points
+    assert late_means(points[:1])["evaluations"] == 1  # the last evaluation always counts
+    two = summarise({AMTC: {0: points, 1: curve((100, 10, 0.1), (1000, 100, 0.5))}})["learners"][AMTC]
+    assert two["median"]["late"]["test"] == pytest.approx((0.7 + 0.5) / 2)
+
+
+def test_each_tenth_of_the_run_averages_its_own_evaluations():
+    points = curve((5, 1, 0.0), (10, 2, 0.2), (35, 3, 0.4), (39, 4, 0.6), (100, 5, 1.0))
+    spans = tenths(points)
+    assert len(spans) == 10
+    assert spans[:4] == [0.0, pytest.approx(0.2), None, pytest.approx(0.5)]  # 10 s opens the second tenth
+    assert spans[9] == late_means(points)["test"] == 1.0  # the run's end counts in its last tenth
+    other = curve((5, 1, 0.4), (15, 2, 0.4), (35, 3, 0.0), (100, 5, 0.0))
+    medians = summarise({AMTC: {0: points, 1: other}})["learners"][AMTC]["median"]["tenths"]
+    assert medians[:4] == [pytest.approx(0.2), pytest.approx(0.3), None, pytest.approx(0.25)]
+
+
 def test_the_median_curve_holds_each_seeds_latest_evaluation_where_every_seed_has_one():
     grid, middle = median_curve([curve((10, 1, 0.0), (30, 3, 1.0)), curve((20, 2, 0.5), (40, 4, 0.5)),
                                  curve((20, 2, 0.2), (50, 5, 0.9))], "wall_time", points=3)
     assert list(grid) == [20.0, 25.0, 30.0]
     assert list(middle) == [0.2, 0.2, 0.5]
+    grid, _ = median_curve([curve((10, 10, 0.1), (20, 1000, 0.5))], "env_steps", points=3, log=True)
+    assert list(grid) == pytest.approx([10.0, 100.0, 1000.0])
 
 
 def _rows(path):
@@ -105,6 +131,10 @@ def test_a_short_run_writes_the_table_figure_and_raw_data_agrees_and_resumes(tmp
     finals = _table(text, "| learner | seeds | test success")
     for cells, rows in zip(finals, (amtc, sb3)):
         assert cells[1] == "3" and cells[2].startswith(f"{float(rows[-1]['test_success_rate']):.2f}")
+    late = _table(text, "## Late figures")
+    for cells, name in zip(late, ("amtc_seed3.csv", "td3-net64_seed3.csv")):
+        mean = late_means(read_curve(raw / name))
+        assert cells[1] == str(mean["evaluations"]) and cells[2].startswith(f"{mean['test']:.2f}")
 
     figures = json.loads((out / "learning_speed.json").read_text())
     curves = {AMTC: {3: read_curve(raw / "amtc_seed3.csv")}, "td3-net64": {3: read_curve(raw / "td3-net64_seed3.csv")}}

@@ -21,6 +21,10 @@ scored on the fresh test set. Who is ahead, and when?
   test racetrack success beside it. Per learner: the median over seeds of the final figures, and of
   the wall time and env steps at which test success first reached 0.5 and 0.8 (a seed that never
   did counts as later than any; the median is "not reached" when half the seeds or more did not).
+  Beside the final figures, the **late** ones: each seed's mean over its evaluations in the last
+  tenth of its run (:data:`LATE_FRACTION`), as one evaluation of 50 goals moves by several goals
+  from one to the next; and the mean test success in each tenth of the run, to show who is ahead
+  when.
 - **The ratio**, against the strongest peer (the highest median final test success): for each seed,
   amtc's wall time to first reach that peer's final test success divided by the peer's wall time,
   and the median over seeds. Below 1, amtc gets there first.
@@ -61,6 +65,8 @@ from benchmarks.learning.peer_configs import BEST, label, peer
 from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_sigterm, run_learners
 
 THRESHOLDS = (0.5, 0.8)
+LATE_FRACTION = 0.1
+RATES = ("test", "held_out", "test_racetrack")
 AMTC = "amtc"
 PREFIX = "learning_speed"
 DEFAULT_OUT = "benchmarks/results/learning/peers/minutes12"
@@ -111,6 +117,33 @@ def first_reaching(curve: Sequence[Point], threshold: float) -> Point | None:
     return next((point for point in curve if point.test >= threshold), None)
 
 
+def late_means(curve: Sequence[Point], fraction: float = LATE_FRACTION) -> dict:
+    """The mean success over the evaluations in the last ``fraction`` of the run's wall time (the last
+    evaluation always among them), and how many there were."""
+    start = curve[-1].wall_time * (1 - fraction)
+    late = [point for point in curve if point.wall_time >= start]
+    racetrack = [point.test_racetrack for point in late]
+    return {"evaluations": len(late), "from_wall_time": late[0].wall_time,
+            "test": float(np.mean([point.test for point in late])),
+            "held_out": float(np.mean([point.held_out for point in late])),
+            "test_racetrack": None if None in racetrack else float(np.mean(racetrack))}
+
+
+def tenths(curve: Sequence[Point], parts: int = 10) -> list[float | None]:
+    """The mean test success over the evaluations in each of ``parts`` equal spans of the run's wall
+    time (None for a span without one); the last span is the late one of :func:`late_means`."""
+    length = curve[-1].wall_time
+    spans = [[point.test for point in curve
+              if length * part / parts <= point.wall_time and (point.wall_time < length * (part + 1) / parts
+                                                                 or part == parts - 1)] for part in range(parts)]
+    return [float(np.mean(span)) if span else None for span in spans]
+
+
+def _median_of(values: Sequence[float | None]) -> float | None:
+    """The median; None where any value is missing."""
+    return None if None in values else median(values)
+
+
 def _median_or_none(values: Sequence[float | None]) -> float | None:
     """The median, where None (never) is later than any value; None when the median is a None."""
     ordered = sorted(values, key=lambda value: (value is None, value or 0.0))
@@ -127,17 +160,18 @@ def summarise(curves: dict[str, dict[int, list[Point]]]) -> dict:
         for seed, curve in seeds.items():
             final = curve[-1]
             per_seed[seed] = {
-                "evaluations": len(curve), "final": vars(final), "best_test": max(point.test for point in curve),
+                "evaluations": len(curve), "final": vars(final), "late": late_means(curve), "tenths": tenths(curve),
+                "best_test": max(point.test for point in curve),
                 "reached": {str(threshold): None if (point := first_reaching(curve, threshold)) is None
                             else vars(point) for threshold in THRESHOLDS}}
         finals = [part["final"] for part in per_seed.values()]
+        lates = [part["late"] for part in per_seed.values()]
         summary["learners"][name] = {
             "seeds": per_seed,
             "median": {
-                "test": median(final["test"] for final in finals),
-                "held_out": median(final["held_out"] for final in finals),
-                "test_racetrack": (None if any(final["test_racetrack"] is None for final in finals)
-                                   else median(final["test_racetrack"] for final in finals)),
+                **{key: _median_of([final[key] for final in finals]) for key in RATES},
+                "late": {key: _median_of([late[key] for late in lates]) for key in RATES},
+                "tenths": [_median_of(span) for span in zip(*(part["tenths"] for part in per_seed.values()))],
                 "env_steps": median(final["env_steps"] for final in finals),
                 "wall_time": median(final["wall_time"] for final in finals),
                 "reached": {key: {unit: _median_or_none([None if part["reached"][key] is None
@@ -207,7 +241,8 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
     lines = [
         "# Learning speed: amtc against the SB3 peers at their best", "",
         f"`{record['command']}`, on {record['cores']} cores, {record['jobs']} learners at once, each one process "
-        f"with one torch thread and {record['budget_s']:.0f} s on its own clock. {record['note']}".rstrip(), "",
+        f"with one torch thread and {record['budget_s']:.0f} s on its own clock."
+        + (f" Note: {record['note'].rstrip('.')}." if record["note"] else ""), "",
         f"Goals: `make_eval_sets` of the amtc config `{record['amtc_config']}` ({record['sets']}). "
         f"SB3 {record['sb3_version']}. Commands, one per learner and seed: "
         + "; ".join(f"`{command}`" for command in record["commands"]) + ".", "",
@@ -222,6 +257,25 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
                      f"| {_rate(part['median']['test'])} ({each}) "
                      f"| {_rate(part['median']['held_out'])} ({each_held}) | {_rate(part['median']['test_racetrack'])} "
                      f"| {part['median']['env_steps']:.0f} | {part['median']['wall_time']:.0f} |")
+    lines += ["", "## Late figures: the mean over each seed's evaluations in the last tenth of its run "
+              "(median over seeds; each seed in brackets)", "",
+              "| learner | evaluations (each seed) | test success | held-out success | test racetrack |",
+              "|---|---|---|---|---|"]
+    for name, part in summary["learners"].items():
+        lates = [seed["late"] for seed in part["seeds"].values()]
+        cells = [f"{_rate(part['median']['late'][key])} ({', '.join(_rate(late[key]) for late in lates)})"
+                 for key in RATES]
+        lines.append(f"| {display_name(name)} | {', '.join(str(late['evaluations']) for late in lates)} "
+                     f"| {' | '.join(cells)} |")
+    spans = len(next(iter(summary["learners"].values()))["median"]["tenths"]) if summary["learners"] else 0
+    minutes = record["budget_s"] / 60 / max(spans, 1)
+    lines += ["", "## Test success in each tenth of the run (the mean over each seed's evaluations in it; "
+              "median over seeds)", "",
+              "| learner | " + " | ".join(f"{minutes * part:g}-{minutes * (part + 1):g} min" for part in range(spans))
+              + " |",
+              "|---|" + "---|" * spans]
+    for name, part in summary["learners"].items():
+        lines.append(f"| {display_name(name)} | " + " | ".join(map(_rate, part["median"]["tenths"])) + " |")
     lines += ["", "## Time and env steps to 0.5 and 0.8 test success (median over seeds)", "",
               "| learner | 0.5 reached at (s / env steps) | 0.8 reached at (s / env steps) |", "|---|---|---|"]
     for name, part in summary["learners"].items():
@@ -241,12 +295,14 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
     return "\n".join(lines) + "\n"
 
 
-def median_curve(curves: Sequence[list[Point]], axis: str, points: int = 80) -> tuple[np.ndarray, np.ndarray]:
+def median_curve(curves: Sequence[list[Point]], axis: str, points: int = 80,
+                 log: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The median over seeds of the latest test success at each x, where every seed has started
-    and none has ended."""
+    and none has ended; with ``log`` the x are spaced evenly on a log axis."""
     starts = max(getattr(curve[0], axis) for curve in curves)
     ends = min(getattr(curve[-1], axis) for curve in curves)
-    grid = np.linspace(starts, ends, points) if ends > starts else np.array([ends])
+    spacing = np.geomspace if log else np.linspace
+    grid = spacing(starts, ends, points) if ends > starts else np.array([ends])
     values = [[next(point.test for point in reversed(curve) if getattr(point, axis) <= x) for x in grid]
               for curve in curves]
     return grid, np.median(np.array(values), axis=0)
@@ -256,11 +312,11 @@ def plot(curves: dict[str, dict[int, list[Point]]], path: Path) -> None:
     fig, panels = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for colour, (name, seeds) in zip(colours, curves.items()):
-        for axis, panel, scale in (("env_steps", panels[0], 1.0), ("wall_time", panels[1], 1 / 60)):
+        for axis, panel, scale, log in (("env_steps", panels[0], 1.0, True), ("wall_time", panels[1], 1 / 60, False)):
             for curve in seeds.values():
                 panel.plot([getattr(point, axis) * scale for point in curve], [point.test for point in curve],
                            color=colour, linewidth=0.8, alpha=0.35)
-            grid, middle = median_curve(list(seeds.values()), axis)
+            grid, middle = median_curve(list(seeds.values()), axis, log=log)
             panel.plot(grid * scale, middle, color=colour, linewidth=2.2, label=display_name(name))
     for panel, label_text in zip(panels, ("env steps", "wall time (min)")):
         for threshold in THRESHOLDS:
