@@ -65,7 +65,7 @@ def test_late_figures_average_the_evaluations_in_the_last_tenth_of_the_run():
     late = late_means(points)
     assert late["evaluations"] == 3 and late["from_wall_time"] == 900.0  # 880 is before 0.9 * 1000
     assert late["test"] == pytest.approx(0.7) and late["held_out"] == pytest.approx(0.7)
-    assert late["test_racetrack"] is None  # no racetrack figure in these points
+    assert late["test_racetrack"] is None and late["held_out_racetrack"] is None  # none in these points
     assert late_means(points[:1])["evaluations"] == 1  # the last evaluation always counts
     two = summarise({AMTC: {0: points, 1: curve((100, 10, 0.1), (1000, 100, 0.5))}})["learners"][AMTC]
     assert two["median"]["late"]["test"] == pytest.approx((0.7 + 0.5) / 2)
@@ -123,10 +123,12 @@ def test_a_short_run_writes_the_table_figure_and_raw_data_agrees_and_resumes(tmp
     every = _table(text, "## Every evaluation")
     expected = [["amtc", "3", f"{float(r['wall_time']):.1f}", f"{r['env_steps']} ({r['student_env_steps']})",
                  f"{float(r['test_success_rate']):.2f}", f"{float(r['success_rate']):.2f}",
-                 f"{float(r['test_racetrack_success_rate']):.2f}"] for r in amtc]
+                 f"{float(r['test_racetrack_success_rate']):.2f}", f"{float(r['racetrack_success_rate']):.2f}"]
+                for r in amtc]
     expected += [["SB3 TD3 + HER (td3-net64)", "3", f"{float(r['wall_time']):.1f}", r["env_steps"],
                   f"{float(r['test_success_rate']):.2f}", f"{float(r['success_rate']):.2f}",
-                  f"{float(r['test_racetrack_success_rate']):.2f}"] for r in sb3]
+                  f"{float(r['test_racetrack_success_rate']):.2f}", f"{float(r['racetrack_success_rate']):.2f}"]
+                 for r in sb3]
     assert every == expected
     finals = _table(text, "| learner | seeds | test success")
     for cells, rows in zip(finals, (amtc, sb3)):

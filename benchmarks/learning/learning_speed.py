@@ -17,8 +17,8 @@ scored on the fresh test set. Who is ahead, and when?
   evaluations; when the time is up each finishes the step (SB3) or batch (amtc) in progress and the
   evaluation then due.
 - **Scores**: test success (``test_success_rate``: the goals drawn like the held-out ones from
-  ``eval.test_seed``; no setting of amtc or of a peer was chosen on them), with the held-out and the
-  test racetrack success beside it. Per learner: the median over seeds of the final figures, and of
+  ``eval.test_seed``; no setting of amtc or of a peer was chosen on them), with the held-out success
+  and both racetrack successes (test and held-out) beside it. Per learner: the median over seeds of the final figures, and of
   the wall time and env steps at which test success first reached 0.5 and 0.8 (a seed that never
   did counts as later than any; the median is "not reached" when half the seeds or more did not).
   Beside the final figures, the **late** ones: each seed's mean over its evaluations in the last
@@ -66,7 +66,7 @@ from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_s
 
 THRESHOLDS = (0.5, 0.8)
 LATE_FRACTION = 0.1
-RATES = ("test", "held_out", "test_racetrack")
+RATES = ("test", "held_out", "test_racetrack", "held_out_racetrack")
 AMTC = "amtc"
 PREFIX = "learning_speed"
 DEFAULT_OUT = "benchmarks/results/learning/peers/minutes12"
@@ -87,6 +87,7 @@ class Point:
     held_out: float
     test_racetrack: float | None
     student_env_steps: int | None = None
+    held_out_racetrack: float | None = None
 
 
 def display_name(learner: str) -> str:
@@ -108,7 +109,7 @@ def read_curve(path: str | Path) -> list[Point]:
             student = _number(row.get("student_env_steps"))
             points.append(Point(float(row["wall_time"]), int(float(row["env_steps"])), float(row["test_success_rate"]),
                                 float(row["success_rate"]), _number(row.get("test_racetrack_success_rate")),
-                                None if student is None else int(student)))
+                                None if student is None else int(student), _number(row.get("racetrack_success_rate"))))
     return sorted(points, key=lambda point: point.wall_time)
 
 
@@ -122,11 +123,9 @@ def late_means(curve: Sequence[Point], fraction: float = LATE_FRACTION) -> dict:
     evaluation always among them), and how many there were."""
     start = curve[-1].wall_time * (1 - fraction)
     late = [point for point in curve if point.wall_time >= start]
-    racetrack = [point.test_racetrack for point in late]
+    values = {key: [getattr(point, key) for point in late] for key in RATES}
     return {"evaluations": len(late), "from_wall_time": late[0].wall_time,
-            "test": float(np.mean([point.test for point in late])),
-            "held_out": float(np.mean([point.held_out for point in late])),
-            "test_racetrack": None if None in racetrack else float(np.mean(racetrack))}
+            **{key: None if None in rates else float(np.mean(rates)) for key, rates in values.items()}}
 
 
 def tenths(curve: Sequence[Point], parts: int = 10) -> list[float | None]:
@@ -247,8 +246,9 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
         f"SB3 {record['sb3_version']}. Commands, one per learner and seed: "
         + "; ".join(f"`{command}`" for command in record["commands"]) + ".", "",
         "## Final figures (median over seeds; each seed in brackets)", "",
-        "| learner | seeds | test success | held-out success | test racetrack | env steps | wall time (s) |",
-        "|---|---|---|---|---|---|---|"]
+        "| learner | seeds | test success | held-out success | test racetrack | held-out racetrack | env steps "
+        "| wall time (s) |",
+        "|---|---|---|---|---|---|---|---|"]
     for name, part in summary["learners"].items():
         seeds = part["seeds"]
         each = ", ".join(_rate(seed["final"]["test"]) for seed in seeds.values())
@@ -256,11 +256,13 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
         lines.append(f"| {display_name(name)} | {', '.join(map(str, seeds))} "
                      f"| {_rate(part['median']['test'])} ({each}) "
                      f"| {_rate(part['median']['held_out'])} ({each_held}) | {_rate(part['median']['test_racetrack'])} "
+                     f"| {_rate(part['median']['held_out_racetrack'])} "
                      f"| {part['median']['env_steps']:.0f} | {part['median']['wall_time']:.0f} |")
     lines += ["", "## Late figures: the mean over each seed's evaluations in the last tenth of its run "
               "(median over seeds; each seed in brackets)", "",
-              "| learner | evaluations (each seed) | test success | held-out success | test racetrack |",
-              "|---|---|---|---|---|"]
+              "| learner | evaluations (each seed) | test success | held-out success | test racetrack "
+              "| held-out racetrack |",
+              "|---|---|---|---|---|---|"]
     for name, part in summary["learners"].items():
         lates = [seed["late"] for seed in part["seeds"].values()]
         cells = [f"{_rate(part['median']['late'][key])} ({', '.join(_rate(late[key]) for late in lates)})"
@@ -285,13 +287,15 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
     lines += ["", "amtc's env steps count the teachers' steps.", "", *ratio_lines(summary), "",
               f"![test success against env steps and wall time]({PREFIX}.png)", "",
               "## Every evaluation", "",
-              "| learner | seed | wall time (s) | env steps | test success | held-out success | test racetrack |",
-              "|---|---|---|---|---|---|---|"]
+              "| learner | seed | wall time (s) | env steps | test success | held-out success | test racetrack "
+              "| held-out racetrack |",
+              "|---|---|---|---|---|---|---|---|"]
     for name, seeds in curves.items():
         for seed, curve in seeds.items():
             for point in curve:
                 lines.append(f"| {display_name(name)} | {seed} | {point.wall_time:.1f} | {_steps(point)} "
-                             f"| {_rate(point.test)} | {_rate(point.held_out)} | {_rate(point.test_racetrack)} |")
+                             f"| {_rate(point.test)} | {_rate(point.held_out)} | {_rate(point.test_racetrack)} "
+                             f"| {_rate(point.held_out_racetrack)} |")
     return "\n".join(lines) + "\n"
 
 
