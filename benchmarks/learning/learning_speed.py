@@ -18,9 +18,10 @@ scored on the fresh test set. Who is ahead, and when?
   evaluation then due.
 - **Scores**: test success (``test_success_rate``: the goals drawn like the held-out ones from
   ``eval.test_seed``; no setting of amtc or of a peer was chosen on them), with the held-out success
-  and both racetrack successes (test and held-out) beside it. Per learner: the median over seeds of the final figures, and of
-  the wall time and env steps at which test success first reached 0.5 and 0.8 (a seed that never
-  did counts as later than any; the median is "not reached" when half the seeds or more did not).
+  and both racetrack successes (test and held-out) beside it. Per learner: the median over seeds of
+  the final figures, and of the wall time and env steps at which test success first reached 0.5 and
+  0.8 (a seed that never did counts as later than any; the median is "not reached" when half the
+  seeds or more did not).
   Beside the final figures, the **late** ones: each seed's mean over its evaluations in the last
   tenth of its run (:data:`LATE_FRACTION`), as one evaluation of 50 goals moves by several goals
   from one to the next; and the mean test success in each tenth of the run, to show who is ahead
