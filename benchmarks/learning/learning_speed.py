@@ -67,6 +67,7 @@ from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_s
 
 THRESHOLDS = (0.5, 0.8)
 LATE_FRACTION = 0.1
+TENTHS = 10
 RATES = ("test", "held_out", "test_racetrack", "held_out_racetrack")
 AMTC = "amtc"
 PREFIX = "learning_speed"
@@ -119,24 +120,28 @@ def first_reaching(curve: Sequence[Point], threshold: float) -> Point | None:
     return next((point for point in curve if point.test >= threshold), None)
 
 
+def within(curve: Sequence[Point], start: float, end: float) -> list[Point]:
+    """The evaluations from ``start`` up to ``end`` (fractions of the run's wall time, which the last
+    evaluation ends); the span that ends the run holds its last evaluation."""
+    length = curve[-1].wall_time
+    return [point for point in curve
+            if length * start <= point.wall_time and (point.wall_time < length * end or end >= 1)]
+
+
 def late_means(curve: Sequence[Point], fraction: float = LATE_FRACTION) -> dict:
     """The mean success over the evaluations in the last ``fraction`` of the run's wall time (the last
     evaluation always among them), and how many there were."""
-    start = curve[-1].wall_time * (1 - fraction)
-    late = [point for point in curve if point.wall_time >= start]
+    late = within(curve, 1 - fraction, 1.0)
     values = {key: [getattr(point, key) for point in late] for key in RATES}
     return {"evaluations": len(late), "from_wall_time": late[0].wall_time,
             **{key: None if None in rates else float(np.mean(rates)) for key, rates in values.items()}}
 
 
-def tenths(curve: Sequence[Point], parts: int = 10) -> list[float | None]:
+def tenths(curve: Sequence[Point], parts: int = TENTHS) -> list[float | None]:
     """The mean test success over the evaluations in each of ``parts`` equal spans of the run's wall
     time (None for a span without one); the last span is the late one of :func:`late_means`."""
-    length = curve[-1].wall_time
-    spans = [[point.test for point in curve
-              if length * part / parts <= point.wall_time and (point.wall_time < length * (part + 1) / parts
-                                                                 or part == parts - 1)] for part in range(parts)]
-    return [float(np.mean(span)) if span else None for span in spans]
+    spans = [within(curve, part / parts, (part + 1) / parts) for part in range(parts)]
+    return [float(np.mean([point.test for point in span])) if span else None for span in spans]
 
 
 def _median_of(values: Sequence[float | None]) -> float | None:
@@ -270,13 +275,12 @@ def markdown(curves: dict[str, dict[int, list[Point]]], summary: dict, record: d
                  for key in RATES]
         lines.append(f"| {display_name(name)} | {', '.join(str(late['evaluations']) for late in lates)} "
                      f"| {' | '.join(cells)} |")
-    spans = len(next(iter(summary["learners"].values()))["median"]["tenths"]) if summary["learners"] else 0
-    minutes = record["budget_s"] / 60 / max(spans, 1)
+    minutes = record["budget_s"] / 60 / TENTHS
     lines += ["", "## Test success in each tenth of the run (the mean over each seed's evaluations in it; "
               "median over seeds)", "",
-              "| learner | " + " | ".join(f"{minutes * part:g}-{minutes * (part + 1):g} min" for part in range(spans))
+              "| learner | " + " | ".join(f"{minutes * part:g}-{minutes * (part + 1):g} min" for part in range(TENTHS))
               + " |",
-              "|---|" + "---|" * spans]
+              "|---|" + "---|" * TENTHS]
     for name, part in summary["learners"].items():
         lines.append(f"| {display_name(name)} | " + " | ".join(map(_rate, part["median"]["tenths"])) + " |")
     lines += ["", "## Time and env steps to 0.5 and 0.8 test success (median over seeds)", "",
