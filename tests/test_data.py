@@ -1,3 +1,5 @@
+import io
+
 import numpy as np
 import pytest
 import torch
@@ -187,3 +189,14 @@ def test_runs_whose_networks_read_maps_pack_them_in_replay():
         assert buffers["student"].storage._storage["occupancy"].shape[1:] == ((3, 704) if packs else (3, 1, 1))
         assert torch.equal(buffers["student"][:3]["occupancy"], maps)
     assert replay_bytes(load_config("cpu-random"), buffers) < 2.5e9
+
+
+def test_a_buffer_checkpoint_on_disk_holds_only_its_filled_rows():
+    """``torch.save`` of a slice writes the whole storage under it: a checkpoint of 60 rows of a
+    100,000-row buffer must not take the 100,000 rows' bytes."""
+    buffer = make_buffer(100_000, 4)
+    buffer.extend(TensorDict({"state": torch.ones(60, 6), "next": {"state": torch.ones(60, 6)},
+                              "occupancy": torch.ones(60, 3, 1, 1, dtype=torch.uint8) * 7}, batch_size=[60]))
+    saved = io.BytesIO()
+    torch.save(buffer_state_dict(buffer), saved)
+    assert saved.tell() < 60 * (6 + 6 + 3) * 4 + 20_000, saved.tell()

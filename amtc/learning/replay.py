@@ -159,9 +159,10 @@ def _map_tensors(tree: dict, function) -> None:
 
 
 def _pack_binary(tensor: torch.Tensor):
-    """A 0/1 uint8 tensor (the maps) as ``{packed_bits, shape}``, 8x smaller; others as they are."""
+    """A 0/1 uint8 tensor (the maps) as ``{packed_bits, shape}``, 8x smaller; others as a copy of
+    their own (``torch.save`` of a slice writes the whole storage it views: all ``max_size`` rows)."""
     if tensor.dtype != torch.uint8 or tensor.numel() == 0 or bool((tensor > 1).any()):
-        return tensor
+        return tensor.clone()
     packed = np.packbits(tensor.contiguous().numpy().reshape(-1))
     return {_PACKED: torch.from_numpy(packed), "shape": tuple(tensor.shape)}
 
@@ -176,7 +177,8 @@ def _unpack_binary(value) -> torch.Tensor:
 
 
 def buffer_state_dict(buffer: TensorDictReplayBuffer) -> dict:
-    """The buffer's ``state_dict`` with only its filled rows, its 0/1 maps packed 8 to a byte.
+    """The buffer's ``state_dict`` with only its filled rows (copied out of the full-size storage,
+    so that saving it writes only them), its 0/1 maps packed 8 to a byte.
 
     A checkpoint of a run whose buffers kept maps one byte a pixel was about 0.22 GB instead of
     1.5 GB; maps that :class:`PackedMaps` stores are packed already and are saved as they are.
