@@ -19,7 +19,8 @@ from tensordict import TensorDict
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.rendering import OBSTACLE, to_pixels
 from amtc.experiment.builders import make_eval_sets
-from amtc.experiment.cli import evaluate_main, load_student, setup_logging
+from amtc.experiment.checkpoint import load_student
+from amtc.experiment.cli import evaluate_main, setup_logging
 from amtc.experiment.files import UserError
 from amtc.experiment.pretrained import export_student, pretrained
 from amtc.experiment.run_dir import RunDir

@@ -24,8 +24,6 @@ def pursuit_action(observation: dict) -> np.ndarray:
     return np.array([0.6, np.clip(2.0 * bearing, -0.6, 0.6)], np.float32)
 
 
-# The goals are unbounded, as in Gymnasium-Robotics.
-@pytest.mark.filterwarnings("ignore:.*Box observation space m.* value is .*infinity")
 def test_registered_goal_dict_form_passes_check_env():
     env = gym.make("amtc/GoalReaching-v0", observation_format="goal_dict", render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)

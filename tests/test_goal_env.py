@@ -61,7 +61,7 @@ def test_bad_goals_are_refused(goal):
 @pytest.mark.parametrize(
     "kwargs, name",
     [({"max_steps": 0}, "max_steps"), ({"success_radius": -1.0}, "success_radius"),
-     ({"render_mode": "human"}, "render_mode")],
+     ({"render_mode": "ansi"}, "render_mode")],
 )
 def test_bad_arguments_are_named(kwargs, name):
     with pytest.raises(ValueError, match=name):

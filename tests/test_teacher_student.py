@@ -76,21 +76,16 @@ def test_pettingzoo_seed_test():
 
 
 def test_pettingzoo_render_test():
-    def env_fn(render_mode=None):
-        if render_mode not in teacher_student_v0.raw_env.metadata["render_modes"]:
-            # render_test first builds an env with "human", which this game does not offer.
-            with pytest.raises(ValueError, match="render_mode"):
-                teacher_student_v0.env(render_mode=render_mode, **SMALL)
-            return teacher_student_v0.env(**SMALL)
-        return teacher_student_v0.env(render_mode=render_mode, **SMALL)
+    import matplotlib
 
-    render_test(env_fn)
+    matplotlib.use("Agg")  # "human" frames go to a figure that no screen shows
+    render_test(lambda render_mode=None: teacher_student_v0.env(render_mode=render_mode, **SMALL))
 
 
 def test_metadata():
     assert teacher_student_v0.raw_env.metadata == {
         "name": "teacher_student_v0",
-        "render_modes": ["rgb_array"],
+        "render_modes": ["rgb_array", "human"],
         "render_fps": 30,
         "is_parallelizable": False,
     }
@@ -153,7 +148,7 @@ def test_torchrl_wrapper_specs_and_collector_episode():
         ("success_radius", "1.0"),
         ("layout", "maze"),
         ("layout", [(30.0, 0.0)]),
-        ("render_mode", "human"),
+        ("render_mode", "ansi"),
         ("maps", "no"),
     ],
 )

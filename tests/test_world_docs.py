@@ -50,6 +50,25 @@ def test_the_documented_world_restores_exactly_and_serves_the_student_alone(exam
     env.close()
 
 
+@pytest.mark.parametrize("target", ["policy", "trace"])
+def test_the_student_clones_its_teachers_in_the_documented_world(example, tmp_path, target):
+    """The teachers' view of a student row is the world's state (4 entries here, not the car's 7):
+    trained past the first updates with each BC target."""
+    import csv
+
+    from amtc.experiment.config import load_config
+    from amtc.experiment.train import train
+
+    config = load_config("smoke", ["game.world=floor", "game.success_radius=0.3", "network.car_frame=false",
+                                   "eval.racetrack_goals=0", "eval.test_racetrack_goals=0", "eval.hard_goals=0",
+                                   f"bc.target={target}", "bc.weight=1.0", "episodes=4"])
+    out, finished = train(config, tmp_path / "floor")
+    with open(out / "metrics.csv", newline="") as file:
+        rows = list(csv.DictReader(file))
+    assert finished and int(rows[-1]["gradient_steps"]) > 0
+    assert any(row["loss_bc"] not in ("", "nan") and float(row["loss_bc"]) > 0 for row in rows), rows
+
+
 def test_a_run_trains_in_the_documented_world(example, tmp_path):
     from amtc.experiment.config import load_config
     from amtc.experiment.train import train
@@ -59,3 +78,23 @@ def test_a_run_trains_in_the_documented_world(example, tmp_path):
                                    "episodes=2"])
     out, finished = train(config, tmp_path / "floor")
     assert finished and (out / "metrics.csv").read_text().count("\n") >= 2
+
+
+def test_what_reads_the_maps_reads_them_on_the_documented_world_s_own_raster(example):
+    """Relabelled goal discs, the crop view's window and the trial log use the world's raster (its
+    6 m floor), not the car's 24 m square."""
+    import torch
+
+    from amtc.envs.worlds import world_spec
+    from amtc.learning.hindsight import HindsightRelabeller
+    from amtc.learning.networks import car_window
+
+    spec = world_spec("floor")
+    world = example["Floor"](seed=0)
+    goal = (1.3, -0.7)
+    relabeller = HindsightRelabeller(1, 0.3, 1.0, 0.0, map_raster=spec.raster())
+    assert np.array_equal(relabeller._disc(np.array(goal)), world.occupancy(goal, 0.3)[2])
+    maps = torch.from_numpy(world.occupancy(goal, 0.3)[None])
+    state = torch.tensor([[*world.position, 0.0, 0.0]], dtype=torch.float32)
+    window = car_window(maps, state, 5, spec.raster())
+    assert window[0, 0, 2, 2] == 1, "the window is centred on the body's own pixel"

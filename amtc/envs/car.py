@@ -17,8 +17,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 import pybullet_data
+
+from amtc.envs.quiet_import import import_quietly
+from amtc.envs.worlds import check_action_entries
+
+p = import_quietly("pybullet")
 
 WHEEL_JOINTS = (2, 3, 5, 7)
 STEERING_JOINTS = (4, 6)
@@ -34,26 +38,17 @@ FOOTPRINT_HALF_WIDTH = 0.15
 
 ACTION_LOW = np.array([0.0, -0.6], dtype=np.float32)
 ACTION_HIGH = np.array([1.0, 0.6], dtype=np.float32)
+ACTION_MEANING = "[throttle, steer]"
 
 
 def check_action(action) -> np.ndarray:
     """The action as float32 [throttle, steer], clipped to the box.
 
     Finite values outside the box are clipped; NaN, inf, a shape other than (2,) or values that
-    are not real numbers (strings, complex numbers, booleans) raise.
+    are not real numbers (strings, complex numbers, booleans) raise, as in every world
+    (:func:`amtc.envs.worlds.check_world_action`).
     """
-    try:
-        raw = np.asarray(action)
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"action must be numeric [throttle, steer], got {action!r}") from error
-    if raw.dtype.kind not in "iuf":
-        raise ValueError(f"action must be real numbers [throttle, steer], got {action!r} ({raw.dtype})")
-    array = raw.astype(np.float64)
-    if array.shape != (2,):
-        raise ValueError(f"action must have shape (2,) [throttle, steer], got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"action must be finite, got {array.tolist()}")
-    return np.clip(array, ACTION_LOW, ACTION_HIGH).astype(np.float32)
+    return np.clip(check_action_entries(action, 2, ACTION_MEANING), ACTION_LOW, ACTION_HIGH).astype(np.float32)
 
 
 class Car:

@@ -8,7 +8,9 @@ Gymnasium-Robotics' PointMaze ball in its place (its spaces from
 
 ## Action Space
 ``Box([0, -0.6], [1, 0.6], float32)``: [throttle, steer (rad)]. Finite values outside the box are
-clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
+clipped; NaN, inf, a shape other than (2,) or what is not real numbers (strings, booleans,
+complex numbers, objects) raise ``ValueError`` before anything changes, in every world
+(:func:`amtc.envs.worlds.check_world_action`).
 
 ## Observation Space
 ``observation_format`` picks one of two forms:
@@ -21,12 +23,17 @@ clipped; NaN, inf or a shape other than (2,) raise ``ValueError``.
   implementation: ``Dict(observation: Box(7,) float32, achieved_goal: Box(2,) float64,
   desired_goal: Box(2,) float64)``. ``observation`` = the first seven values of ``state`` (the car
   without the goal), ``achieved_goal`` = the car's (x, y) and ``desired_goal`` = the goal (x, y),
-  both exactly as success is decided on (float64, unbounded). No maps: in the empty arena they
-  add nothing the state does not hold.
+  both exactly as success is decided on (float64), bounded as the student's goal is (the world
+  spec's ``observation_bound``: the car's map, 12 m, or the maze with its outer walls; only a
+  physics blow-up could take the car past it, and the achieved goal is then clipped). No maps:
+  in the empty arena they add nothing the state does not hold.
 
 ## Goal-dict methods
-With ``observation_format="goal_dict"`` the env offers the methods a HER buffer calls (e.g.
-Stable-Baselines3's ``HerReplayBuffer``), vectorised over leading batch dimensions:
+With ``observation_format="goal_dict"`` the env (a :class:`GoalDictReachingEnv`, which
+``GoalReachingEnv(...)`` and ``gymnasium.make`` build for that form) offers the methods a HER
+buffer calls (e.g. Stable-Baselines3's ``HerReplayBuffer``), vectorised over leading batch
+dimensions. The default form has neither: libraries take an env with ``compute_reward`` for a
+goal env (SB3's ``check_env`` then asks for the goal-dict keys).
 
 - ``compute_reward(achieved_goal, desired_goal, info)``: ``success_reward`` where
   :func:`amtc.envs.rules.reached` holds (distance <= ``success_radius``), else
@@ -47,8 +54,9 @@ A fresh layout from ``layout`` and the car at rest at a free point, heading unif
 ``success_radius`` from the start. With ``goal_distance=(low, high)`` the goal is drawn as the
 held-out goals are (:func:`amtc.envs.reachability.draw_reachable_goal`): between ``low`` and
 ``high`` m from the start and reachable from it. ``reset(options=...)`` may fix ``goal`` (x, y),
-``pose`` (x, y, yaw) and ``layout`` (boxes); a given goal must lie in the free space, strictly
-outside every box and inside the walls (``ValueError`` otherwise).
+``pose`` (x, y, yaw) and ``layout`` (boxes; the maze takes and ignores it); a given goal must lie
+in the free space, strictly outside every box and inside the walls (``ValueError`` otherwise).
+Another option is a ``ValueError`` that lists those the world's reset takes.
 
 ## Episode End
 ``terminated`` on success; ``truncated`` after ``max_steps`` (375) steps. Stepping a finished
@@ -62,8 +70,11 @@ episode raises ``RuntimeError``: call ``reset()`` first.
 ``success_reward`` (5.0), ``failure_reward`` (0.0), ``goal_margin`` (None: 1.0 for the car, the world's spawn margin
 else), ``spawn_margin`` (None: 1.0 for the car, the clearance a start, drawn or given as
 ``pose``, keeps from walls and boxes, at least 0.5; 0.25 m inside its cell for the maze),
-``world`` ("car" or "point_maze"), ``maze`` ("UMaze", "Open", "Medium" or "Large"), ``render_mode`` (None or
-"rgb_array"), ``observation_format`` ("student" or "goal_dict"), ``maps`` (True; False leaves
+``world`` ("car" or "point_maze"), ``maze`` ("UMaze", "Open", "Medium" or "Large"; another world takes only
+the default or None), ``render_mode`` (None, "rgb_array": ``render()`` returns the picture, or "human": the
+picture shown in a matplotlib figure at every reset, step and ``render()``, which returns None; a
+non-interactive backend such as Agg only keeps the figure), ``observation_format`` ("student" or
+"goal_dict"), ``maps`` (True; False leaves
 ``occupancy`` all zeros, for learners that read the state alone), ``goal_distance`` (None: goals
 anywhere in the free space; or ``(low, high)`` m with ``success_radius < low < high``: goals that
 far from the start and reachable, as the held-out goals, so that a student alone trains on goals
@@ -76,10 +87,13 @@ within reach; in the empty arena a free-space goal lies about 10 m away on avera
 - v0, ``maps`` argument (``False``: no maps drawn); the default is unchanged.
 - v0, ``goal_distance`` argument; the default is unchanged.
 - v0, ``world`` and ``maze`` arguments (PointMaze); the car's env is unchanged.
+- v0, ``render_mode="human"``; ``compute_reward`` / ``compute_terminated`` only in the goal-dict form,
+  whose goals are now bounded; a ``maze`` outside ``point_maze`` is refused (it was ignored).
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -88,29 +102,43 @@ import numpy as np
 from gymnasium import spaces
 
 from amtc.envs.observations import CAR_SPEC
+from amtc.envs.rendering import FrameWindow
 from amtc.envs.rules import distance_to_goal, reached
 from amtc.envs.world import check_seed
-from amtc.envs.worlds import WorldSpec, make_world, world_names
+from amtc.envs.worlds import WorldSpec, check_reset_options, check_world_name, make_world
 
 STUDENT = "student"
 GOAL_DICT = "goal_dict"
 OBSERVATION_FORMATS = (STUDENT, GOAL_DICT)
+RENDER_MODES = ("rgb_array", "human")
+
 
 def goal_dict_space(spec: WorldSpec = CAR_SPEC) -> spaces.Dict:
-    """The ``"goal_dict"`` form's space (see the module docstring)."""
+    """The ``"goal_dict"`` form's space (see the module docstring): goals within the spec's
+    ``observation_bound``, as the student's are."""
     body = spec.teacher_space()["state"]
-    unbounded = spaces.Box(-np.inf, np.inf, (2,), dtype=np.float64)
+    bound = np.array(spec.observation_bound, np.float64)
     return spaces.Dict(
         {
             "observation": spaces.Box(body.low, body.high, dtype=np.float32),
-            "achieved_goal": unbounded,
-            "desired_goal": unbounded,
+            "achieved_goal": spaces.Box(-bound, bound, dtype=np.float64),
+            "desired_goal": spaces.Box(-bound, bound, dtype=np.float64),
         }
     )
 
 
 class GoalReachingEnv(gym.Env):
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    """The student alone; see the module docstring. ``observation_format="goal_dict"`` builds a
+    :class:`GoalDictReachingEnv`."""
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+
+    def __new__(cls, *args: Any, **kwargs: Any):
+        """The goal-dict form is a subclass, so that only it has ``compute_reward``: libraries take
+        an env that has it for a goal env (the registered entry point is this class)."""
+        if cls is GoalReachingEnv and _observation_format(args, kwargs) == GOAL_DICT:
+            cls = GoalDictReachingEnv
+        return super().__new__(cls)
 
     def __init__(
         self,
@@ -126,8 +154,9 @@ class GoalReachingEnv(gym.Env):
         maps: bool = True,
         goal_distance: tuple[float, float] | None = None,
         world: str = "car",
-        maze: str = "UMaze",
+        maze: str | None = "UMaze",
     ):
+        self._window = FrameWindow("GoalReaching-v0")
         if not (isinstance(max_steps, int) and max_steps > 0):
             raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
         for name, value in (("success_radius", success_radius), ("success_reward", success_reward),
@@ -138,15 +167,17 @@ class GoalReachingEnv(gym.Env):
             raise ValueError(f"success_radius must be positive, got {success_radius!r}")
         if not all(math.isfinite(v) for v in (success_reward, failure_reward)):
             raise ValueError("success_reward and failure_reward must be finite")
-        if world not in world_names():
-            raise ValueError(f"world must be one of {world_names()}, got {world!r}")
+        check_world_name(world)
         if world != "car" and layout is not None:
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
 
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
+        if (observation_format == GOAL_DICT) != isinstance(self, GoalDictReachingEnv):
+            raise ValueError(f"observation_format {observation_format!r} does not match {type(self).__name__}: "
+                             "build GoalReachingEnv, which picks the class")
         self.goal_distance = _goal_distance(goal_distance, float(success_radius))
         self.world, self.world_spec = make_world(world, layout="random" if layout is None else layout, maze=maze,
                                                  spawn_margin=spawn_margin, maps=maps)
@@ -169,12 +200,14 @@ class GoalReachingEnv(gym.Env):
         self._ended = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        known = getattr(self.world, "reset_options", None)
+        options = dict(options or {}) if known is None else check_reset_options(options, ("goal", *known))
         super().reset(seed=check_seed(seed))
-        options = dict(options or {})
         goal = options.pop("goal", None)
         self.world.reset(seed=seed, options=options)
         self.goal = self._goal(goal)
         self._ended = False
+        self._show()
         return self._observation(), self._info()
 
     def _goal(self, goal) -> tuple[float, float]:
@@ -212,28 +245,18 @@ class GoalReachingEnv(gym.Env):
         reward = self.success_reward if success else self.failure_reward
         truncated = not success and self.world.steps >= self.max_steps
         self._ended = success or truncated
+        self._show()
         return self._observation(), reward, success, truncated, self._info()
 
     def _observation(self) -> dict[str, np.ndarray]:
         if self.observation_format == GOAL_DICT:
-            body = self.observation_space["observation"]
+            body, goals = self.observation_space["observation"], self.observation_space["achieved_goal"]
             return {
                 "observation": np.clip(self.world.state(), body.low, body.high),
-                "achieved_goal": np.asarray(self.world.position, dtype=np.float64),
+                "achieved_goal": np.clip(np.asarray(self.world.position, dtype=np.float64), goals.low, goals.high),
                 "desired_goal": np.asarray(self.goal, dtype=np.float64),
             }
         return self.world_spec.student_observation(self.world, self.goal, self.success_radius)
-
-    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
-        """The step reward for each (achieved, desired) pair, vectorised over leading dimensions."""
-        success = self.compute_terminated(achieved_goal, desired_goal, info)
-        return np.where(success, self.success_reward, self.failure_reward)
-
-    def compute_terminated(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
-        """Whether each achieved goal reaches its desired goal (:func:`reached`), as ``step`` decides."""
-        achieved, desired = _goal_pairs(achieved_goal, desired_goal)
-        success = [reached(a, d, self.success_radius)[0] for a, d in zip(achieved, desired)]
-        return np.array(success, dtype=bool).reshape(np.shape(achieved_goal)[:-1])
 
     def _info(self) -> dict[str, Any]:
         success, distance = reached(self.world.position, self.goal, self.success_radius)
@@ -253,12 +276,46 @@ class GoalReachingEnv(gym.Env):
         self._ended = state["ended"]
 
     def render(self):
+        """The picture (480, 480, 3) with ``"rgb_array"``; with ``"human"`` it is shown, and None."""
         if self.render_mode == "rgb_array":
             return self.world.render(goal=self.goal, goal_radius=self.success_radius)
+        self._show()
         return None
 
+    def _show(self) -> None:
+        """With ``render_mode="human"``, the picture now in the env's figure."""
+        if self.render_mode == "human":
+            self._window.show(self.world.render(goal=self.goal, goal_radius=self.success_radius))
+
     def close(self):
+        self._window.close()
         self.world.close()
+
+
+class GoalDictReachingEnv(GoalReachingEnv):
+    """``GoalReachingEnv(observation_format="goal_dict")``: the form with the goal-env methods a HER
+    buffer calls (the module docstring's "Goal-dict methods")."""
+
+    def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """The step reward for each (achieved, desired) pair, vectorised over leading dimensions."""
+        success = self.compute_terminated(achieved_goal, desired_goal, info)
+        return np.where(success, self.success_reward, self.failure_reward)
+
+    def compute_terminated(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
+        """Whether each achieved goal reaches its desired goal (:func:`reached`), as ``step`` decides."""
+        achieved, desired = _goal_pairs(achieved_goal, desired_goal)
+        success = [reached(a, d, self.success_radius)[0] for a, d in zip(achieved, desired)]
+        return np.array(success, dtype=bool).reshape(np.shape(achieved_goal)[:-1])
+
+
+def _observation_format(args: tuple, kwargs: dict) -> Any:
+    """The ``observation_format`` a ``GoalReachingEnv(*args, **kwargs)`` call asks for (its default
+    when the call binds no arguments; ``__init__`` then names what is wrong)."""
+    try:
+        bound = inspect.signature(GoalReachingEnv.__init__).bind(None, *args, **kwargs)
+    except TypeError:
+        return STUDENT
+    return bound.arguments.get("observation_format", STUDENT)
 
 
 def _goal_distance(value: Any, success_radius: float) -> tuple[float, float] | None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from amtc.envs.car import ACTION_HIGH, ACTION_LOW
+from amtc.envs.car import ACTION_HIGH, ACTION_LOW, ACTION_MEANING
 from amtc.envs.layouts import ARENA_HALF, MAP_HALF
 from amtc.envs.world import TIME_STEP
 from amtc.envs.worlds import World, WorldSpec
@@ -26,7 +26,7 @@ _STATE_LOW = np.array([-MAP_HALF, -MAP_HALF, -1, -1, -1, -_SPEED_BOUND, -_SPEED_
 CAR_SPEC = WorldSpec(
     name="car", state_low=_STATE_LOW, state_high=-_STATE_LOW, action_low=ACTION_LOW, action_high=ACTION_HIGH,
     half_extent=(ARENA_HALF, ARENA_HALF), observation_bound=(MAP_HALF, MAP_HALF), heading=4, velocity=(5, 6),
-    pose_free=(2, 3), time_step=TIME_STEP,
+    pose_free=(2, 3), time_step=TIME_STEP, action_meaning=ACTION_MEANING, map_half=MAP_HALF,
 )
 """The car world's numbers: positions within the map (the arena and its walls), speeds within 50 m/s."""
 

@@ -7,14 +7,16 @@ reach it. Needs the ``maze`` extra (``pip install -e ".[maze]"``: Gymnasium-Robo
 - Physics: Gymnasium-Robotics' own ``PointEnv`` in the maze its ``PointMazeEnv`` builds from the
   maze's map (:data:`MAZES`: ``UMaze``, ``Open``, ``Medium``, ``Large``), stepped as that env steps
   it: the action (a force on x and y, each in [-1, 1]) clipped, the velocity clipped to 5 m/s, one
-  MuJoCo step of 0.01 s. The maze's own goal logic is not used.
+  MuJoCo step of 0.01 s. The maze's own goal logic is not used. An action that is not 2 finite
+  real numbers raises ``ValueError`` before anything changes, as in every world
+  (:func:`amtc.envs.worlds.check_world_action`).
 - Geometry: the maze is a grid of cells ``maze_size_scaling`` m wide (1 m), walls where its map
   holds 1. :attr:`PointMazeWorld.layout` gives the walls as boxes, so the car's maps, pictures
   and flood-fill reachability serve the maze as they are; free points and reachability use the
   maze's cells (:meth:`PointMazeWorld.sample_free_point`, :meth:`PointMazeWorld.reachable`).
 - Reset: the ball at rest at a free point of the maze, drawn from the world's generator (a free
   cell, then a point in its middle half, as the maze's own reset draws it), or at
-  ``options["pose"]`` (x, y[, ignored]) when given.
+  ``options["pose"]`` (x, y[, ignored]) when given; ``options["layout"]`` is taken and ignored.
 - Snapshots: :meth:`PointMazeWorld.snapshot` copies MuJoCo's whole integration state
   (``mj_getState``: positions, velocities, controls, warm start, time); :meth:`restore` sets it
   back, after which the same actions replay bit-identically.
@@ -31,10 +33,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from amtc.envs import raster
-from amtc.envs.layouts import Box, Layout
+from amtc.envs.layouts import MAP_HALF, Box, Layout
 from amtc.envs.mazes import MAZES
+from amtc.envs.quiet_import import import_quietly
 from amtc.envs.world import check_seed
-from amtc.envs.worlds import WorldSpec, body_maps, body_picture, draw_free_goal
+from amtc.envs.worlds import (
+    MissingExtraError,
+    WorldSpec,
+    body_maps,
+    body_picture,
+    check_reset_options,
+    check_world_action,
+    draw_free_goal,
+)
 
 ACTION_LOW, ACTION_HIGH = np.full(2, -1.0, np.float32), np.full(2, 1.0, np.float32)
 MAX_SPEED = 5.0
@@ -63,23 +74,30 @@ def point_maze_spec(maze: str = "UMaze") -> WorldSpec:
     high = np.array([x, y, MAX_SPEED, MAX_SPEED], np.float32)
     return WorldSpec(name="point_maze", state_low=-high, state_high=high, action_low=ACTION_LOW,
                      action_high=ACTION_HIGH, half_extent=(x, y), observation_bound=(x, y), heading=None,
-                     velocity=(2, 3), pose_free=(), time_step=TIME_STEP)
+                     velocity=(2, 3), pose_free=(), time_step=TIME_STEP, action_meaning="[force x, force y]",
+                     map_half=MAP_HALF)
+
+
+_ACTIONS = point_maze_spec()
+"""Every maze's action box (the same in all), for :func:`check_action`."""
 
 
 def _load_point_maze(maze_map: list[list[int]]):
     try:
-        from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
+        point_maze = import_quietly("gymnasium_robotics.envs.maze.point_maze")
     except ImportError as error:
-        raise ImportError('PointMaze needs Gymnasium-Robotics and MuJoCo: pip install -e ".[maze]"') from error
-    return PointMazeEnv(maze_map=maze_map, continuing_task=True)
+        raise MissingExtraError('PointMaze needs Gymnasium-Robotics and MuJoCo: pip install -e ".[maze]"') from error
+    return point_maze.PointMazeEnv(maze_map=maze_map, continuing_task=True)
 
 
 def check_action(action) -> np.ndarray:
-    """``action`` as float64 (2,): a finite force on x and y (clipped to [-1, 1] when applied)."""
-    array = np.asarray(action, dtype=np.float64)
-    if array.shape != (2,) or not np.all(np.isfinite(array)):
-        raise ValueError(f"a PointMaze action is 2 finite numbers (force on x and y), got {action!r}")
-    return array
+    """``action`` as float64 (2,), a finite force on x and y, checked as every world checks one
+    (:func:`amtc.envs.worlds.check_world_action`); PointEnv clips it to [-1, 1] when applied. The
+    error keeps the maze's own wording at its end."""
+    try:
+        return check_world_action(action, _ACTIONS)
+    except ValueError as error:
+        raise ValueError(f"{error}; a PointMaze action is 2 finite numbers (force on x and y)") from error
 
 
 @dataclass
@@ -94,6 +112,10 @@ class MazeSnapshot:
 
 class PointMazeWorld:
     """A ball in one of :data:`MAZES`, resettable to the exact same state."""
+
+    reset_options = ("layout", "pose")
+    """``layout`` is taken and ignored (evaluation passes every world its case's; the maze's walls
+    are fixed), ``pose`` places the ball."""
 
     def __init__(self, maze: str = "UMaze", seed: int | None = None, maps: bool = True, spawn_margin: float = 0.25):
         self.spec = point_maze_spec(maze)
@@ -178,13 +200,9 @@ class PointMazeWorld:
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         """The ball at rest at a free point (or at ``options["pose"]``)."""
         self._check_alive()
+        pose = check_reset_options(options, self.reset_options).get("pose")
         if check_seed(seed) is not None:
             self.rng = np.random.default_rng(seed)
-        options = dict(options or {})
-        pose = options.pop("pose", None)
-        options.pop("layout", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; PointMaze takes 'pose'")
         x, y = self.sample_free_point() if pose is None else (float(pose[0]), float(pose[1]))
         self.place(x, y)
         self.steps = 0

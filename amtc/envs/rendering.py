@@ -7,6 +7,7 @@ white line to its front, so its heading reads at a glance; the goal is a shaded 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -52,12 +53,15 @@ def draw_top_down(
     extent: float = MAP_HALF,
     floor: float = ARENA_HALF,
     ball: tuple[float, float, float] | None = None,
+    ball_heading: float | None = None,
 ) -> np.ndarray:
     """An RGB picture (480, 480, 3) uint8 of the arena (or of another world: ``|x|, |y| <= extent``
     drawn, its floor ``|x|, |y| <= floor``).
 
     ``paths`` is a sequence of (points, colour); ``car_pose`` is (x, y, yaw); ``ball`` (x, y,
-    radius) draws a round body instead, as large as the car is drawn.
+    radius) draws a round body instead, as large as the car is drawn, and ``ball_heading`` (rad),
+    for a body with a heading, a white line from its centre to its rim that way, as the car's to
+    its front.
     """
     scale = IMAGE_PIXELS / (2 * extent)
 
@@ -94,6 +98,9 @@ def draw_top_down(
         bx, by = at(ball[0], ball[1])
         radius = max(ball[2] * scale * CAR_DRAWN_SCALE, 4.0)
         draw.ellipse([bx - radius, by - radius, bx + radius, by + radius], fill=CAR, outline=START)
+        if ball_heading is not None:
+            tip = (bx + radius * math.cos(ball_heading), by - radius * math.sin(ball_heading))
+            draw.line([(bx, by), tip], fill=CAPTION_TEXT, width=2)
     return np.asarray(image, dtype=np.uint8)
 
 
@@ -111,3 +118,43 @@ def draw_caption(
         draw.text((x, band / 2), text, fill=colour, font=font, anchor="lm")
         x += font.getlength(text + "   ")
     return np.asarray(image, dtype=np.uint8)
+
+
+class FrameWindow:
+    """``render_mode="human"``: the ``"rgb_array"`` frames shown in one matplotlib figure, replaced
+    at each :meth:`show`. With an interactive backend the figure is a window, redrawn at once; with
+    a non-interactive one (Agg, as in tests and on servers) the figure is only kept up to date."""
+
+    def __init__(self, title: str):
+        self.title = title
+        self._figure = None
+        self._image = None
+
+    def show(self, frame: np.ndarray) -> None:
+        import matplotlib.pyplot as plt  # here: only human rendering needs matplotlib
+
+        if self._figure is None or not plt.fignum_exists(self._figure.number):
+            self._figure = plt.figure(figsize=(5, 5))
+            self._figure.canvas.manager.set_window_title(self.title)
+            axes = self._figure.add_axes((0, 0, 1, 1))
+            axes.set_axis_off()
+            self._image = axes.imshow(frame)
+            if self._interactive():
+                self._figure.show()
+        else:
+            self._image.set_data(frame)
+        self._figure.canvas.draw_idle()
+        if self._interactive():
+            self._figure.canvas.start_event_loop(0.001)
+
+    def _interactive(self) -> bool:
+        """Whether the figure's canvas belongs to a GUI (Agg's and the file backends' do not)."""
+        return self._figure.canvas.required_interactive_framework is not None
+
+    def close(self) -> None:
+        """Close the window; safe to call more than once."""
+        if self._figure is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+            self._figure = self._image = None

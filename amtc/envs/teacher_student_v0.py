@@ -39,9 +39,11 @@ teacher_0, teacher_0, teacher_1, teacher_1, each followed by the student).
 
 Every agent drives the same car with ``Box([0, -0.6], [1, 0.6], (2,), float32)``: throttle in
 [0, 1] and steering angle in [-0.6, 0.6] rad (:func:`amtc.envs.observations.action_space`). Finite
-values outside the box are clipped. NaN, inf, a shape other than (2,) or a non-numeric action
-raise ``ValueError``, and the game is left exactly as it was. An agent that is done must step
-with ``None`` (PettingZoo's dead step); anything else raises ``ValueError``.
+values outside the box are clipped. NaN, inf, a shape other than (2,) or an action that is not
+real numbers (strings, booleans, complex numbers, objects) raise ``ValueError``, and the game is
+left exactly as it was; every world checks its actions so
+(:func:`amtc.envs.worlds.check_world_action`). An agent that is done must step with ``None``
+(PettingZoo's dead step); anything else raises ``ValueError``.
 
 ### Observation Space
 
@@ -135,20 +137,23 @@ teacher_student_v0.env(n_teachers=1, goals_per_teacher=4, teacher_steps=250, stu
   each axis, then is clamped to ``|x|, |y| <= 10.5`` m (0.5 m inside the walls), so no goal
   lies outside the arena; ``low`` and ``high`` must lie in [-11, 11] m (half the arena). The
   paper's public code hid an offset of ``(0.6, 0.8)``; it is off here.
-- ``render_mode``: ``None`` or ``"rgb_array"``.
+- ``render_mode``: ``None``, ``"rgb_array"`` (``render()`` returns the picture) or ``"human"``
+  (``render()`` shows the same picture in a matplotlib figure, one per game, replaced at each
+  call, and returns None; an interactive backend shows it in a window, a non-interactive one
+  such as Agg only keeps the figure; ``close()`` closes it).
 - ``observation_format``: ``"per_agent"`` (default: each role its own space), ``"shared"`` or
   ``"shared_flat"`` (one space for every agent; see Observation Space).
 - ``maps``: ``True`` (default) draws the top-down maps; ``False`` leaves every ``occupancy`` all
   zeros (still in the space), for learners that read the state alone: the trainer's runs whose
   networks do not read the map (``network.map_view: none``) step faster this way.
 - ``world``: ``"car"`` (default), a name registered with :func:`amtc.envs.worlds.register_world`
-  (bringing one's own world: ``docs/world.md``, a complete example in 48 lines), or
+  (bringing one's own world: ``docs/world.md``, a complete example in 46 lines), or
   ``"point_maze"``: a ball in one of Gymnasium-Robotics' mazes
   (the ``maze`` extra), action a force in ``[-1, 1]^2``, state ``[x, y, vx, vy]`` (4,) for the
   teachers and (6,) with the goal for the student, maps of the maze's walls; its
   :class:`~amtc.envs.worlds.WorldSpec` gives the spaces (``game.world_spec``).
 - ``maze``: the maze of ``world="point_maze"``: ``"UMaze"`` (default), ``"Open"``, ``"Medium"`` or
-  ``"Large"``.
+  ``"Large"``. Another world has none: it takes only the default (or None) and refuses any other.
 - ``start_noise``: 0 (default: the student starts exactly where the teacher did) or ``e`` > 0 m:
   an imperfect reset, as a real robot's would be. After the restore, the student's start is moved
   to a free point drawn uniformly within ``e`` m of the teacher's start, and (for a body with a
@@ -195,6 +200,8 @@ bookkeeping) for an exact resume.
 * v0: ``world`` and ``maze`` added (PointMaze); ``layout``'s default is now None, meaning
   ``"random"`` as before; the car's game is unchanged.
 * v0: ``start_noise`` added (imperfect resets); the default (0) is unchanged.
+* v0: ``render_mode="human"`` added; a ``maze`` other than the default is refused outside
+  ``point_maze`` (it was ignored).
 """
 
 from __future__ import annotations
@@ -208,11 +215,11 @@ import numpy as np
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
-from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH
+from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, FrameWindow
 from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE, reached
 from amtc.envs.shared_observations import PER_AGENT, SHARED_FLAT, SharedObservations, check_observation_format
 from amtc.envs.world import resolve_layout
-from amtc.envs.worlds import make_world, world_names, world_spec
+from amtc.envs.worlds import check_world_name, make_world, world_spec
 
 logger = logging.getLogger(__name__)
 
@@ -221,7 +228,7 @@ GOAL_WALL_MARGIN = 0.5
 """How far inside the walls a goal moved by ``goal_offset`` is kept (m)."""
 NOISE_TRIES = 100
 """Draws of a moved start (``start_noise``) before the exact one is kept."""
-RENDER_MODES = ("rgb_array",)
+RENDER_MODES = ("rgb_array", "human")
 
 
 class _OrderEnforcing(wrappers.OrderEnforcingWrapper):
@@ -297,7 +304,7 @@ class raw_env(AECEnv):
         observation_format: str = PER_AGENT,
         maps: bool = True,
         world: str = "car",
-        maze: str = "UMaze",
+        maze: str | None = "UMaze",
         start_noise: float = 0.0,
     ):
         super().__init__()
@@ -312,8 +319,7 @@ class raw_env(AECEnv):
         self.student_failure_reward = _finite("student_failure_reward", student_failure_reward)
         self.teacher_success_reward = _finite("teacher_success_reward", teacher_success_reward)
         self.teacher_failure_reward = _finite("teacher_failure_reward", teacher_failure_reward)
-        if world not in world_names():
-            raise ValueError(f"world must be one of {world_names()}, got {world!r}")
+        check_world_name(world)
         if world != "car" and layout is not None:
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
         self.world_spec = world_spec(world, maze)
@@ -324,6 +330,7 @@ class raw_env(AECEnv):
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         self.render_mode = render_mode
+        self._window = FrameWindow("teacher_student_v0")
         self.observation_format = check_observation_format(observation_format)
         layout = "random" if layout is None and world == "car" else layout
         if world == "car":
@@ -532,12 +539,17 @@ class raw_env(AECEnv):
         return self.world_spec.student_observation(self.world, goal, self.success_radius)
 
     def render(self) -> np.ndarray | None:
-        """An RGB picture (480, 480, 3) of the current trial: start, goal, both paths, the car."""
+        """An RGB picture (480, 480, 3) of the current trial: start, goal, both paths, the car; with
+        ``render_mode="human"`` that picture shown in a matplotlib window, and None."""
         if self.render_mode is None:
-            logger.warning("render() called with render_mode=None; pass render_mode='rgb_array'")
+            logger.warning("render() called with render_mode=None; pass render_mode='rgb_array' or 'human'")
             return None
-        return self.world.render(goal=self._goal, goal_radius=self.success_radius, start=self._start_position,
-                                 paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)))
+        frame = self.world.render(goal=self._goal, goal_radius=self.success_radius, start=self._start_position,
+                                  paths=((self.teacher_path, TEACHER_PATH), (self.student_path, STUDENT_PATH)))
+        if self.render_mode != "human":
+            return frame
+        self._window.show(frame)
+        return None
 
     # Saving to disk ---------------------------------------------------------------------------
 
@@ -561,7 +573,8 @@ class raw_env(AECEnv):
             setattr(self, name, value)
 
     def close(self) -> None:
-        """Free the physics client; safe to call more than once."""
+        """Free the physics client (and close a human window); safe to call more than once."""
+        self._window.close()
         self.world.close()
 
 

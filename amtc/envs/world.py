@@ -36,13 +36,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import pybullet as p
 
 from amtc.envs import layouts, raster
 from amtc.envs.car import Car, check_action, load_data_path
 from amtc.envs.layouts import ARENA_HALF, WALL_THICKNESS, Box, Layout, RandomLayout
+from amtc.envs.quiet_import import import_quietly
 from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import STUDENT_PATH, draw_top_down
+from amtc.envs.worlds import check_reset_options
+
+p = import_quietly("pybullet")
 
 GRAVITY = -10.0
 TIME_STEP = 1.0 / 30.0
@@ -107,6 +110,8 @@ def _remove_state(client: int, state_id: int, alive: list[bool]) -> None:
 
 class CarWorld:
     """A PyBullet arena with one car and static box obstacles."""
+
+    reset_options = ("layout", "pose")
 
     def __init__(self, layout: Any = "random", spawn_margin: float = 1.0, seed: int | None = None,
                  maps: bool = True):
@@ -253,12 +258,9 @@ class CarWorld:
         ``options`` may hold ``layout`` (boxes, replacing the sampler for this reset) and ``pose``
         ``(x, y, yaw)`` (checked to be in free space with ``spawn_margin``).
         """
+        options = check_reset_options(options, self.reset_options)
         if seed is not None:
             self.rng = np.random.default_rng(check_seed(seed))
-        options = dict(options or {})
-        unknown = set(options) - {"layout", "pose"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: ['layout', 'pose']")
         self._check_alive()
         layout = resolve_layout(options["layout"]) if "layout" in options else self._next_layout()
         if isinstance(layout, RandomLayout):

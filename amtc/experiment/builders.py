@@ -191,7 +191,7 @@ def make_relabeller(config: Config) -> HindsightRelabeller | None:
         return None
     game = config.game
     return HindsightRelabeller(config.her.goals, game.success_radius, game.student_success_reward,
-                               game.student_failure_reward)
+                               game.student_failure_reward, map_raster=run_world(config).raster())
 
 
 def make_n_step(config: Config) -> NStep | None:

@@ -138,6 +138,21 @@ def load_checkpoint(run: RunDir, map_location: Any = "cpu") -> LoadedCheckpoint:
     raise CheckpointError(f"no intact checkpoint in {run.checkpoints}: " + "; ".join(reasons))
 
 
+def load_student(run: RunDir, device: Any = "cpu") -> tuple[TD3Agent, LoadedCheckpoint]:
+    """The student agent of the run's newest intact checkpoint, and that checkpoint (read once: a
+    real run's holds its replay buffers), for evaluation and export."""
+    from amtc.experiment.builders import make_agents
+    from amtc.rollout.rows import STUDENT_GROUP
+
+    checkpoint = load_checkpoint(run, map_location=device)
+    student = make_agents(run.config, torch.device(device))[STUDENT_GROUP]
+    try:
+        student.load_state_dict(checkpoint.data["agents"][STUDENT_GROUP])
+    except (KeyError, RuntimeError) as error:
+        raise UserError(f"checkpoint {checkpoint.path} does not fit the run's config.yaml: {error}") from error
+    return student, checkpoint
+
+
 def restore_metrics(run: RunDir, checkpoint: LoadedCheckpoint) -> None:
     """Write back the metrics rows ``checkpoint`` holds that ``run``'s metrics.csv lacks."""
     saved = checkpoint.data.get("metrics")

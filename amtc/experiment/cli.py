@@ -17,6 +17,7 @@ Both log through :func:`setup_logging`, so log lines and the progress bar do not
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import math
 import shlex
@@ -25,6 +26,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from amtc.envs.worlds import ENTRY_POINT_GROUP, MissingExtraError, WorldImportError, import_world_module, world_names
 from amtc.experiment.config import (
     ConfigError,
     config_to_dict,
@@ -57,17 +59,48 @@ def _config_keys_help() -> str:
     return "\n".join(f"  {line:<{width}}{descriptions[line.split('=')[0]]}" for line in lines)
 
 
+IMPORT_HELP = ("a module (a name, or a .py file) to import first, where a world of one's own registers; "
+               "repeat for more (installed plugins need none)")
+
+
+def import_world_modules(argv: list[str] | None) -> list[str]:
+    """Import the ``--import`` targets of ``argv`` before anything reads a world's name (a preset, a
+    run's config, ``--help``'s list of worlds); returns them as a config's ``imports`` records them
+    (a file by its absolute path)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--import", dest="imports", action="append", default=[])
+    targets = parser.parse_known_args(argv)[0].imports
+    recorded = []
+    for target in targets:
+        try:
+            import_world_module(target)
+        except ImportError as error:
+            raise UserError(f"--import {target}: {error}") from error
+        is_file = target.endswith(".py") or "/" in target
+        recorded.append(str(Path(target).resolve()) if is_file else target)
+    return recorded
+
+
+def _worlds_help() -> str:
+    """The worlds a config may name here, for ``--help``."""
+    return ", ".join(world_names())
+
+
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="python -m amtc.train",
         description="Train teachers and a student (Adversarial Multi-Teacher Curriculum Design).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=f"presets: {', '.join(preset_names())}\n\n"
+        epilog=f"presets: {', '.join(preset_names())}\n"
+               f"worlds (game.world): {_worlds_help()}; a world of one's own: --import MODULE, or an "
+               f"installed package's {ENTRY_POINT_GROUP!r} entry point (docs/world.md)\n\n"
                "overrides: dotted keys, e.g. td3.lr=1e-3 game.n_teachers=2 bc.target=trace;\n"
                "the keys, with their values in the default preset:\n"
                + _config_keys_help(),
     )
     parser.add_argument("--config", default=None, help="a preset name or a YAML file (default: default)")
+    parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
+                        help=IMPORT_HELP)
     parser.add_argument("--out", default=None, help="run folder (default: runs/<preset>-seed<seed>)")
     parser.add_argument("--resume", default=None, metavar="RUN_DIR",
                         help="continue a stopped run from its newest checkpoint")
@@ -149,10 +182,36 @@ def _load_config(args: argparse.Namespace):
         raise UserError(str(error)) from error
 
 
+USER_ERRORS = (UserError, ConfigError, MissingExtraError, WorldImportError)
+"""What a user can fix, which the commands report as one ``error: ...`` line and exit 2."""
+
+INTERRUPTED = 130
+"""The exit status of a command stopped by Ctrl-C (128 + SIGINT), as shells report it."""
+
+
 def train_main(argv: list[str] | None = None) -> int:
     """``python -m amtc.train``: exit 0 when the run finished, 130 when stopped, 2 on a user error
-    (config, paths, run folder, checkpoints, lock, disk) with ``error: ...`` and no traceback."""
+    (config, paths, run folder, checkpoints, lock, disk, a world's missing extra or module) with
+    ``error: ...`` and no traceback."""
+    try:
+        imports = import_world_modules(argv)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     args = parse_args(argv)
+    args.imports = imports
+    try:
+        return _train(args)
+    except KeyboardInterrupt:
+        if args.resume:
+            print(f"stopped before training went on; the run is as it was: python -m amtc.train --resume "
+                  f"{shlex.quote(args.resume)}", file=sys.stderr)
+        else:
+            print("stopped before the first checkpoint; the same command starts the run again", file=sys.stderr)
+        return INTERRUPTED
+
+
+def _train(args: argparse.Namespace) -> int:
     from amtc.experiment.train import train
 
     setup_logging(logging.INFO)
@@ -164,32 +223,17 @@ def train_main(argv: list[str] | None = None) -> int:
             path, finished = train(None, args.resume, resume=True, episodes=_extension(args.overrides))
         else:
             config = _load_config(args)
+            config = dataclasses.replace(config, imports=tuple(dict.fromkeys((*config.imports, *args.imports))))
             out = args.out or f"runs/{Path(args.config or 'default').stem}-seed{config.seed}"
             path, finished = train(config, out)
-    except (UserError, ConfigError) as error:
+    except USER_ERRORS as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     if not finished:
         logger.info("stopped; continue with: python -m amtc.train --resume %s", path)
-        return 130
+        return INTERRUPTED
     logger.info("%s", _run_summary(Path(path)))
     return 0
-
-
-def load_student(run: RunDir, device):
-    """The student agent of the run's newest checkpoint, and the episode it was taken after."""
-    from amtc.experiment.builders import make_agents
-    from amtc.experiment.checkpoint import load_checkpoint
-    from amtc.rollout.rows import STUDENT_GROUP
-
-    checkpoint = load_checkpoint(run, map_location=device)
-    student = make_agents(run.config, device)[STUDENT_GROUP]
-    try:
-        student.load_state_dict(checkpoint.data["agents"][STUDENT_GROUP])
-    except (KeyError, RuntimeError) as error:
-        raise UserError(f"checkpoint {checkpoint.path} does not fit the run's config.yaml: "
-                        f"{error}") from error
-    return student, checkpoint.episode
 
 
 LAYOUT_OPTIONS = ("goals", "seed", "min_distance", "max_distance", "max_steps")
@@ -224,13 +268,16 @@ def _evaluate_parser() -> argparse.ArgumentParser:
     parser.add_argument("--pretrained", default=None, metavar="NAME",
                         help="evaluate a student shipped with amtc instead of a run folder "
                              "(default: the default preset's; cpu-random: the random layout's)")
+    parser.add_argument("--import", dest="imports", action="append", default=[], metavar="MODULE",
+                        help=IMPORT_HELP + "; a run records those it was trained with")
     parser.add_argument("--gif", default=None, metavar="PATH.gif",
                         help="also save a GIF of the first attempts of each set here")
     parser.add_argument("--gif-attempts", type=_positive_int, default=3, metavar="N",
                         help="attempts per set in the GIF (default: 3)")
     layout = parser.add_argument_group(
-        "your own layout", "--layout FILE.yaml: a YAML list of boxes, each {x, y, size_x, size_y} "
-        "in metres inside the arena (|x|, |y| < 11); goals are drawn reachable in it.")
+        "your own layout (the car world)", "--layout FILE.yaml: a YAML list of boxes, each {x, y, size_x, "
+        "size_y} in metres inside the car's arena (|x|, |y| < 11); goals are drawn reachable in it. Other "
+        "worlds have their own obstacles and refuse it.")
     layout.add_argument("--layout", default=None, metavar="FILE.yaml",
                         help="evaluate on this layout instead of the held-out sets")
     layout.add_argument("--goals", type=_positive_int, default=None, metavar="N",
@@ -301,15 +348,30 @@ def _evaluated_student(args: argparse.Namespace):
             f"(commit {info['commit']})")
     run = RunDir.open(args.run_dir, read_only=True)
     device = resolve_device(run.config)
-    student, episode = load_student(run, device)
-    return student.actor, run.config, f"run {run.path}, checkpoint after episode {episode}"
+    from amtc.experiment.checkpoint import load_student
+
+    student, checkpoint = load_student(run, device)
+    return student.actor, run.config, f"run {run.path}, checkpoint after episode {checkpoint.episode}"
 
 
 def evaluate_main(argv: list[str] | None = None) -> int:
     """``python -m amtc.evaluate``: exit 0, or 2 on a user error (run folder, checkpoint, layout
     file, GIF path) with ``error: ...``; it reads the run folder and writes nothing in it."""
+    try:
+        import_world_modules(argv)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     parser = _evaluate_parser()
     args = parser.parse_intermixed_args(argv)
+    try:
+        return _evaluate(parser, args)
+    except KeyboardInterrupt:
+        print("stopped", file=sys.stderr)
+        return INTERRUPTED
+
+
+def _evaluate(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     import torch
 
     from amtc.experiment.builders import EVAL_SET_TITLES, evaluate, make_eval_sets
@@ -323,6 +385,9 @@ def evaluate_main(argv: list[str] | None = None) -> int:
             raise UserError(f"{', '.join(given)} need --layout")
         gif = check_gif_path(args.gif) if args.gif else None
         actor, config, source = _evaluated_student(args)
+        if args.layout is not None and config.game.world != "car":
+            raise UserError(f"--layout is an obstacle file for the car world; this student plays in "
+                            f"{config.game.world}, whose layout is its own")
         if args.layout is None:
             sets, max_steps = make_eval_sets(config, test=True), config.eval.max_steps
         else:
@@ -338,7 +403,7 @@ def evaluate_main(argv: list[str] | None = None) -> int:
             save_attempts_gif(actor, shown, gif, max_steps=max_steps, success_radius=config.game.success_radius,
                               device=device, world=config.game.world, maze=config.game.maze)
             print(f"\nGIF saved to {gif}")
-    except (UserError, ConfigError) as error:
+    except USER_ERRORS as error:
         print(f"error: {error}", file=sys.stderr)
         return 2
     return 0

@@ -53,7 +53,7 @@ import yaml
 
 from amtc.envs.mazes import MAZES
 from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
-from amtc.envs.worlds import has_heading, world_names
+from amtc.envs.worlds import SCRIPT, has_heading, import_world_module, unknown_world_error, world_names, world_source
 from amtc.experiment.files import atomic_write_bytes
 
 if TYPE_CHECKING:
@@ -228,12 +228,16 @@ class GameConfig(_Section):
         self._choice("layout", LAYOUTS)
         self._non_negative("n_boxes", "box_gap")
         self._choice("curriculum", CURRICULA)
-        self._choice("world", world_names())
+        if self.world not in world_names():
+            raise ConfigError(f"game.{unknown_world_error(self.world)}")
         self._require("start_noise", math.isfinite(self.start_noise) and self.start_noise >= 0,
                       "a finite distance >= 0")
         self._choice("maze", tuple(MAZES))
-        if self.world != "car" and self.layout != "random":
-            raise ConfigError(f"game.layout ({self.layout}) is the car world's; the {self.world} world has none")
+        if self.world != "point_maze" and self.maze != GameConfig.maze:
+            raise ConfigError(f"game.maze ({self.maze}) is the point_maze world's; the {self.world} world has no maze")
+        if self.curriculum == NO_CURRICULUM and self.start_noise != 0:
+            raise ConfigError(f"game.start_noise ({self.start_noise}) must be 0 when game.curriculum is none: it "
+                              f"moves the student's start off the teacher's, and there is no teacher")
         if self.goal_offset is not None:
             low, high = self._pair("goal_offset")
             self._require("goal_offset", low <= high, "[low, high] with low <= high")
@@ -538,6 +542,8 @@ class Config(_Section):
     """Episodes to train."""
     env_steps: int | None = None
     """null, or stop once this many env steps (teachers' and student's) were taken."""
+    imports: tuple[str, ...] = ()
+    """Modules (names, or .py files) imported before the config is read, where worlds of one's own register."""
     game: GameConfig = field(default_factory=GameConfig)
     collector: CollectorConfig = field(default_factory=CollectorConfig)
     td3: TD3Config = field(default_factory=TD3Config)
@@ -570,15 +576,13 @@ class Config(_Section):
                 f"{self.game.student_failure_reward}): the student's hindsight copies earn it on every "
                 f"step, so undiscounted returns have no bound to clip to"
             )
-        if self.game.world != "car":
-            racetrack = [key for key in ("racetrack_goals", "test_racetrack_goals") if getattr(self.eval, key)]
-            if racetrack:
-                raise ConfigError(f"eval.{racetrack[0]} must be 0 when game.world is {self.game.world}: the "
-                                  f"racetrack is the car world's held-out layout")
-        if not has_heading(self.game.world, self.game.maze):
-            if self.network.car_frame or self.network.goal_bearing or self.network.egocentric:
-                raise ConfigError(f"network.car_frame, goal_bearing and egocentric must be false when game.world is "
-                                  f"{self.game.world}: its body has no heading, so no frame of its own")
+        conflicts = self.car_only_settings()
+        if conflicts:
+            wrong = ", ".join(f"{key}={value}" for key, (value, _) in conflicts.items())
+            fix = " ".join(f"{key}={fixed}" for key, (_, fixed) in conflicts.items())
+            raise ConfigError(f"game.world is {self.game.world}, and {wrong} {'is' if len(conflicts) == 1 else 'are'} "
+                              f"the car world's (its obstacle layouts, its held-out racetrack, a body with a heading): "
+                              f"set {fix}, or start from --config world-template")
         if self.game.curriculum == NO_CURRICULUM and self.her.traces:
             raise ConfigError("her.traces must be false when game.curriculum is none (no teacher drives)")
         if self.game.curriculum == NO_CURRICULUM and self.bc.weight != 0:
@@ -586,6 +590,25 @@ class Config(_Section):
                 f"bc.weight must be 0 when game.curriculum is none (there is no teacher to clone), "
                 f"got {self.bc.weight}"
             )
+
+    def car_only_settings(self) -> dict[str, tuple[Any, Any]]:
+        """The settings of this config that only the car world has, set although the world is
+        another: ``{key: (value, what to set instead)}``. The car's layout keys at their defaults
+        stand for "the world's own" in every world; the body-frame features need a heading."""
+        world, game, conflicts = self.game.world, self.game, {}
+        if world != "car":
+            defaults = GameConfig()
+            for key in ("layout", "n_boxes", "box_gap"):
+                if getattr(game, key) != getattr(defaults, key):
+                    conflicts[f"game.{key}"] = (getattr(game, key), getattr(defaults, key))
+            for key in ("racetrack_goals", "test_racetrack_goals"):
+                if getattr(self.eval, key):
+                    conflicts[f"eval.{key}"] = (getattr(self.eval, key), 0)
+        if not has_heading(world, game.maze):
+            for key in ("car_frame", "goal_bearing", "egocentric"):
+                if getattr(self.network, key):
+                    conflicts[f"network.{key}"] = ("true", "false")
+        return conflicts
 
     def target_ranges(self) -> dict[str, tuple[float, float]]:
         """The returns each role's sparse rewards allow (:func:`amtc.envs.rules.return_range`),
@@ -655,15 +678,38 @@ def config_from_dict(data: Mapping[str, Any]) -> Config:
     if "version" in data:
         _check_version(data["version"])
     top = _field_names(Config)
-    kwargs: dict[str, Any] = {}
-    for key, value in data.items():
+    for key in data:
         if key not in top:
             raise _unknown_key(str(key), top)
+    import_worlds(data.get("imports") or ())
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
         if key in _SECTIONS:
             kwargs[key] = _section_from_dict(key, value)
         else:
             kwargs[key] = value
     return Config(**kwargs)
+
+
+def import_worlds(imports: Any) -> None:
+    """Import the config's ``imports`` (:func:`amtc.envs.worlds.import_world_module`), before its
+    ``game.world`` is checked; a ``ConfigError`` names the one that fails."""
+    for target in _coerce(imports, tuple[str, ...], "imports"):
+        try:
+            import_world_module(target)
+        except ImportError as error:
+            raise ConfigError(f"imports: {error}") from error
+
+
+def with_world_import(config: Config) -> Config:
+    """``config`` with the module of its world in ``imports`` when the world was registered by a
+    module that another process can import but the config does not name (the Python route:
+    ``register_world`` in a module, then ``train``), so that ``amtc.evaluate`` and the worker
+    processes see it from the run's ``config.yaml``."""
+    source = world_source(config.game.world)
+    if source is None or source == SCRIPT or source in config.imports:
+        return config
+    return dataclasses.replace(config, imports=(*config.imports, source))
 
 
 def _section_from_dict(name: str, value: Any) -> Any:

@@ -57,10 +57,10 @@ from amtc.experiment.checkpoint import (
     save_checkpoint,
     set_aside,
 )
-from amtc.experiment.config import Config, ConfigError, resolve_device, save_config
+from amtc.experiment.config import Config, ConfigError, resolve_device, save_config, with_world_import
 from amtc.experiment.final_attempts import write_final_attempts
 from amtc.experiment.run_dir import HARD_COLUMNS, RunDir
-from amtc.experiment.train_state import TrainState
+from amtc.experiment.train_state import TrainState, end_reached
 from amtc.experiment.trial_log import TrialLog
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import NStep
@@ -195,10 +195,6 @@ def _build(config: Config, device, cleanup: contextlib.ExitStack):
     return env, agents, buffers, eval_sets, hard_set, eval_pool
 
 
-def _end_reached(config: Config, episodes: int, env_steps: int) -> bool:
-    return episodes >= config.episodes or (config.env_steps is not None and env_steps >= config.env_steps)
-
-
 def _resume_point(run: RunDir, episodes: int | None) -> tuple[Config, LoadedCheckpoint | None]:
     """The config and checkpoint a resumed run continues from; no checkpoint when it is finished.
 
@@ -209,7 +205,7 @@ def _resume_point(run: RunDir, episodes: int | None) -> tuple[Config, LoadedChec
     config = run.config if episodes is None else dataclasses.replace(run.config, episodes=episodes)
     check_same_config(config, loaded, allowed=EXTENSIBLE_KEYS)
     done, steps = loaded.data["state"]["episodes"], loaded.data["state"]["env_steps"]
-    if _end_reached(config, done, steps):
+    if end_reached(config, done, steps):
         if config.episodes != loaded.data["config"]["episodes"]:
             raise CheckpointError(
                 f"episodes={config.episodes} does not extend the run: it has reached its end "
@@ -249,6 +245,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             if episodes is not None:
                 raise ValueError("episodes extends a resumed run; a new run takes it in its config")
             RunDir.check_new(out)
+            config = with_world_import(config)
             checkpoint = None
         device = resolve_device(config)
         torch.set_num_threads(config.threads)
@@ -331,7 +328,7 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
             if state.warming_up and state.episodes >= config.collector.warmup_episodes:
                 state.warming_up = False
                 policy.policies = make_policies(config, agents, explore=True)
-            finished = _end_reached(config, state.episodes, state.env_steps)
+            finished = end_reached(config, state.episodes, state.env_steps)
             if state.episodes >= state.next_eval or finished:
                 every = config.eval.every_episodes
                 state.next_eval = (state.episodes // every + 1) * every

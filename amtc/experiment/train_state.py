@@ -21,6 +21,12 @@ collecting a batch, cutting it into trials and storing them (relabelled copies a
 included), the gradient steps, evaluating the student, saving checkpoints."""
 
 
+def end_reached(config, episodes: int, env_steps: int) -> bool:
+    """Whether a run of ``config`` has reached its end after ``episodes`` episodes and ``env_steps``
+    env steps: its ``episodes``, or its ``env_steps`` budget when it has one."""
+    return episodes >= config.episodes or (config.env_steps is not None and env_steps >= config.env_steps)
+
+
 def _mean(values) -> float | None:
     values = list(values)
     return float(np.mean(values)) if values else None

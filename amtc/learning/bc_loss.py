@@ -5,9 +5,10 @@ over the action dimensions). The weight is already applied: the student's actor 
 ``TD3 loss_actor + loss_bc``. Two targets:
 
 - ``"policy"``: ``a_target = pi_T(s)``, the current actor of the teacher T who set that row's goal
-  (``teacher_index``), applied to the teacher's view of the student's observation: the first
-  ``teacher_state_dim`` state entries (the goal dropped) and the first ``teacher_map_channels``
-  map channels (the goal channel dropped). Computed without gradient: teachers learn nothing here.
+  (``teacher_index``), applied to the teacher's view of the student's observation: its state
+  without the goal's two last entries (or the first ``teacher_state_dim``) and the first
+  ``teacher_map_channels`` map channels (the goal channel dropped). Computed without gradient:
+  teachers learn nothing here.
 - ``"trace"``: ``a_target`` is the action recorded in the batch (the teacher's trace, relabelled
   with the goal it reached).
 
@@ -39,7 +40,8 @@ class BCLoss(LossModule):
     Keyword Args:
         target: ``"policy"`` or ``"trace"`` (see the module docstring).
         weight: beta, the factor the mean squared distance is multiplied by (>= 0).
-        teacher_state_dim: how many leading state entries a teacher sees. Defaults to 7.
+        teacher_state_dim: how many leading state entries a teacher sees. Defaults to None: all
+            but the goal's two, in every world (the car's 7 of 9, PointMaze's 4 of 6).
         teacher_map_channels: how many leading map channels a teacher sees. Defaults to 2.
 
     The state and occupancy keys name both the batch entries and the inputs every actor reads;
@@ -77,7 +79,7 @@ class BCLoss(LossModule):
         *,
         target: str,
         weight: float,
-        teacher_state_dim: int = 7,
+        teacher_state_dim: int | None = None,
         teacher_map_channels: int = 2,
     ) -> None:
         if target not in BC_TARGETS:
@@ -89,7 +91,7 @@ class BCLoss(LossModule):
             raise ValueError("BCLoss target='policy' needs at least one teacher actor")
         if any(teacher is actor_network for teacher in teacher_actors):
             raise ValueError("BCLoss teacher_actors must not contain the student actor")
-        if teacher_state_dim <= 0 or teacher_map_channels <= 0:
+        if (teacher_state_dim is not None and teacher_state_dim <= 0) or teacher_map_channels <= 0:
             raise ValueError(
                 f"teacher_state_dim and teacher_map_channels must be positive, got "
                 f"{teacher_state_dim} and {teacher_map_channels}"
@@ -136,7 +138,8 @@ class BCLoss(LossModule):
                 f"BCLoss {self.tensor_keys.teacher_index!r} must lie in [0, {len(self.teacher_actors)}), "
                 f"got values {index.unique().tolist()}"
             )
-        state = tensordict.get(self.tensor_keys.state)[..., : self.teacher_state_dim]
+        state = tensordict.get(self.tensor_keys.state)
+        state = state[..., : state.shape[-1] - 2 if self.teacher_state_dim is None else self.teacher_state_dim]
         occupancy = tensordict.get(self.tensor_keys.occupancy)[..., : self.teacher_map_channels, :, :]
         actions = torch.empty_like(like)
         with torch.no_grad():

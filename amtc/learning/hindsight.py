@@ -44,13 +44,16 @@ class HindsightRelabeller:
     """``relabel(attempt)``: ``k`` relabelled copies of every transition of one attempt;
     ``drive(teacher, attempt)``: a teacher's drive as student transitions towards its goal."""
 
-    def __init__(self, k: int, success_radius: float, success_reward: float, failure_reward: float):
+    def __init__(self, k: int, success_radius: float, success_reward: float, failure_reward: float,
+                 map_raster: raster.Raster = raster.CAR):
         if isinstance(k, bool) or not isinstance(k, int) or k < 0:
             raise ValueError(f"k must be an int >= 0, got {k!r}")
         self.k = k
         self.success_radius = float(success_radius)
         self.success_reward = float(success_reward)
         self.failure_reward = float(failure_reward)
+        self.map_raster = map_raster
+        """The raster the world draws its maps on (:meth:`amtc.envs.worlds.WorldSpec.raster`)."""
 
     def goals(self, length: int) -> torch.Tensor:
         """int64 [length, k]: for step t, the k later steps (t included) whose positions become goals."""
@@ -60,7 +63,7 @@ class HindsightRelabeller:
 
     def _disc(self, goal: np.ndarray) -> np.ndarray:
         grid = np.zeros((raster.MAP_PIXELS, raster.MAP_PIXELS), dtype=np.uint8)
-        raster.draw_disc(grid, float(goal[0]), float(goal[1]), self.success_radius)
+        self.map_raster.draw_disc(grid, float(goal[0]), float(goal[1]), self.success_radius)
         return grid
 
     def relabel(self, attempt: TensorDict) -> TensorDict:

@@ -63,8 +63,7 @@ from torch.nn import functional as F
 from torchrl.data import Bounded
 from torchrl.modules import ValueOperator
 
-from amtc.envs.layouts import MAP_HALF
-from amtc.envs.raster import PIXEL_SIZE
+from amtc.envs.raster import CAR, Raster
 from amtc.envs.worlds import WorldSpec, world_spec
 
 MAP_SIZE = 75
@@ -264,17 +263,18 @@ def max_pool_map(maps: torch.Tensor, factor: int) -> torch.Tensor:
     return blocks.amax(dim=(3, 5))
 
 
-def car_window(maps: torch.Tensor, state: torch.Tensor, side: int) -> torch.Tensor:
-    """(B, C, H, W) maps -> (B, C, side, side): the window centred on each car's pixel, north-up.
+def car_window(maps: torch.Tensor, state: torch.Tensor, side: int, raster: Raster = CAR) -> torch.Tensor:
+    """(B, C, H, W) maps -> (B, C, side, side): the window centred on each body's pixel, north-up.
 
-    The car's pixel comes from its (x, y) in ``state`` with the map's own geometry
-    (:func:`amtc.envs.raster.pixel_of`). Outside the map the obstacle channel (1) reads as
-    occupied, like the walls it continues, and every other channel as empty.
+    The body's pixel comes from its (x, y) in ``state`` with the geometry of the ``raster`` the
+    maps were drawn on (:meth:`amtc.envs.raster.Raster.pixel_of`; the car's by default). Outside
+    the map the obstacle channel (1) reads as occupied, like the walls it continues, and every
+    other channel as empty.
     """
     batch, channels, height, width = maps.shape
     x, y = state[:, 0].double(), state[:, 1].double()
-    column = torch.floor((x + MAP_HALF) / PIXEL_SIZE).long().clamp(0, width - 1)
-    row = torch.floor((MAP_HALF - y) / PIXEL_SIZE).long().clamp(0, height - 1)
+    column = torch.floor((x + raster.half) / raster.pixel_size).long().clamp(0, width - 1)
+    row = torch.floor((raster.half - y) / raster.pixel_size).long().clamp(0, height - 1)
     offsets = torch.arange(side, device=maps.device) - side // 2
     rows, columns = row[:, None] + offsets, column[:, None] + offsets
     inside = ((rows >= 0) & (rows < height))[:, :, None] & ((columns >= 0) & (columns < width))[:, None, :]
@@ -347,6 +347,7 @@ class MapStateEncoder(nn.Module):
             in_channels = channels
         self.map_view = network.map_view
         self.crop = network.crop
+        self.raster = world.raster()
         self.conv = nn.Sequential(*layers, nn.Flatten()) if self.map_view != "none" else None
         self.car_frame = network.car_frame
         student = is_student_state(state_dim, world)
@@ -379,7 +380,7 @@ class MapStateEncoder(nn.Module):
             return EncoderInputs(vector, None)
         maps = occupancy.reshape(-1, *occupancy.shape[-3:])
         if self.map_view == "crop":
-            maps = car_window(maps, state.reshape(-1, state.shape[-1]), self.crop)
+            maps = car_window(maps, state.reshape(-1, state.shape[-1]), self.crop, self.raster)
         elif self.map_pool > 1:
             maps = max_pool_map(maps, self.map_pool)
         return EncoderInputs(vector, maps.to(torch.float32))

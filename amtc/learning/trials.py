@@ -142,16 +142,19 @@ def split_trial(rows: TensorDict, game: int = 0, world: WorldSpec | None = None)
         start=(float(first[0]), float(first[1]), heading),
         goal=(float(goal[0]), float(goal[1])),
         final_distance=float(end["next", "final_distance"].item()),
-        goal_blocked=_goal_blocked(student_rows[0]["student", "occupancy"], start, goal),
+        goal_blocked=_goal_blocked(student_rows[0]["student", "occupancy"], start, goal,
+                                   raster.CAR if world is None else world.raster()),
     )
     return Trial(teacher, student, trace, record)
 
 
-def _goal_blocked(occupancy: torch.Tensor, start: torch.Tensor, goal: torch.Tensor) -> bool | None:
-    """From the student's first map [car, obstacles, goal]; None when the maps were dropped."""
+def _goal_blocked(occupancy: torch.Tensor, start: torch.Tensor, goal: torch.Tensor,
+                  map_raster: raster.Raster) -> bool | None:
+    """From the student's first map [body, obstacles, goal], drawn on ``map_raster``; None when
+    the maps were dropped."""
     if occupancy.shape[-1] != raster.MAP_PIXELS:
         return None
-    return raster.segment_crosses(occupancy[1].cpu().numpy(), start.tolist(), goal.tolist())
+    return map_raster.segment_crosses(occupancy[1].cpu().numpy(), start.tolist(), goal.tolist())
 
 
 class TrialAssembler:

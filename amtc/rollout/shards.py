@@ -35,7 +35,7 @@ import numpy as np
 from amtc.envs import teacher_student_v0
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.rules import NO_CURRICULUM, STUDENT_PHASE, TEACHER_PHASE
-from amtc.envs.worlds import WorldSpec, world_spec
+from amtc.envs.worlds import WorldSpec, import_world_module, world_sources, world_spec
 from amtc.rollout.rows import Views, slice_views, turn_row, view_arrays, view_bytes
 
 STUDENT = teacher_student_v0.STUDENT
@@ -267,7 +267,9 @@ def _serve(connection: Connection, memory_fd: int) -> None:
     for number in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(number, signal.SIG_IGN)
     try:
-        count, curriculum, game_kwargs, num_games, start = connection.recv()
+        count, curriculum, game_kwargs, num_games, start, imports = connection.recv()
+        for target in imports:
+            import_world_module(target)
         spec = game_world(game_kwargs)
         memory = mmap.mmap(memory_fd, view_bytes(num_games, spec))
         views = slice_views(view_arrays(num_games, memory, spec), start, start + count)
@@ -339,6 +341,7 @@ class GameShardProcess:
         if os.name != "posix":
             raise RuntimeError("collector.processes > 1 needs a POSIX system (Linux, macOS): the game "
                                "worker inherits its socket and shared memory as file descriptors")
+        imports = world_sources([game_kwargs.get("world", "car")])  # before the child: a script's world is refused
         ours, theirs = socket.socketpair()
         package_root = str(Path(__file__).resolve().parent.parent)
         env = dict(os.environ)
@@ -350,7 +353,7 @@ class GameShardProcess:
             )
         self._connection = Connection(ours.detach())
         self._finalizer = weakref.finalize(self, _stop, self._process, self._connection)
-        self._connection.send((count, curriculum, game_kwargs, num_games, start))
+        self._connection.send((count, curriculum, game_kwargs, num_games, start, imports))
         self.receive()
 
     def send(self, method: str, *args: Any) -> None:
