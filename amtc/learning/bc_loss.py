@@ -164,7 +164,7 @@ class BCLoss(LossModule):
 
     def from_student_action(self, tensordict: TensorDictBase, student_action: torch.Tensor) -> TensorDictBase:
         """``forward``'s result given the student actor's action on each row of ``tensordict``
-        (:class:`amtc.learning.fast_step.BoundTD3Losses` computes it without a parameter swap)."""
+        (:class:`amtc.learning.td3_losses.BoundTD3Losses` computes it without a parameter swap)."""
         if self.target == "trace":
             target_action = tensordict.get(self.tensor_keys.action)
         else:

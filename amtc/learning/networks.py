@@ -325,7 +325,7 @@ class MapStateEncoder(nn.Module):
 
     Accepts any leading batch dimensions (none for a single observation). ``prepare`` computes
     the inputs of the layers and ``encode`` runs them, so a learner that runs several networks
-    of the same spec on one batch computes the inputs once (:mod:`amtc.learning.fast_step`).
+    of the same spec on one batch computes the inputs once (:mod:`amtc.learning.td3_losses`).
     """
 
     def __init__(self, *, state_dim: int, map_channels: int, network: NetworkSpec, extra_dim: int = 0,

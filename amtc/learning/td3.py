@@ -26,13 +26,12 @@ from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequ
 from torchrl.data import Bounded
 from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import TD3Loss, ValueEstimators
-from torchrl.objectives.value import TD0Estimator
 
 from amtc.envs.worlds import WorldSpec, world_spec
 from amtc.learning.bc_loss import BCLoss
 from amtc.learning.fast_exploration import FastExploration
-from amtc.learning.fast_step import BoundTD3Losses, ForeachSoftUpdate
 from amtc.learning.networks import LIGHT, NetworkSpec, make_action_spec, make_actor, make_critic
+from amtc.learning.td3_losses import BoundTD3Losses, ClippedTD0Estimator, ForeachSoftUpdate
 
 
 @dataclass(frozen=True)
@@ -90,30 +89,6 @@ class TD3Hyperparameters:
             )
 
 
-class ClippedTD0Estimator(TD0Estimator):
-    """TorchRL's TD(0) target, clipped to ``[low, high]``; with ``n_step``, a batch must say how many
-    steps each transition spans (``steps_to_next_obs``), which TD(0) turns into ``gamma^m``.
-
-    With sparse rewards the returns are bounded (:func:`amtc.envs.rules.return_range`), but a
-    critic extrapolates past the bounds where it has seen few successes (the student's goals
-    behind the car, where a trained critic was measured at -1.35 to -0.26 with returns in
-    [0, 5]); bootstrapping then carries the error on. Andrychowicz et al. (2017) clip the targets
-    of hindsight DDPG to the return range for this.
-    """
-
-    def __init__(self, *, low: float = -math.inf, high: float = math.inf, n_step: bool = False, **kwargs):
-        super().__init__(**kwargs)
-        self.low, self.high = float(low), float(high)
-        self.n_step = n_step
-
-    def value_estimate(self, tensordict, *args, **kwargs) -> torch.Tensor:
-        steps = self.tensor_keys.steps_to_next_obs
-        if self.n_step and tensordict.get(steps, None) is None:
-            raise KeyError(f"the batch has no {steps!r}: n-step transitions bootstrap with their own "
-                           "discount gamma^m, and without m it would be gamma")
-        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
-
-
 def _on(batch: TensorDictBase, device: torch.device) -> TensorDictBase:
     """``batch`` on ``device``; unchanged (no copy, no TensorDict pass) when every tensor is there."""
     if batch.device == device or all(tensor.device == device for tensor in batch.values(True, True)):
@@ -153,21 +128,18 @@ class TD3Agent:
         action_spec: the action box (``Bounded``), used for target smoothing and exploration.
         hyperparameters: ``TD3Hyperparameters``.
         bc_loss: a ``BCLoss`` over this ``actor``, or None for no behaviour cloning.
-        vmap_critics: run the twin critics through ``torch.vmap`` (TorchRL's default) instead of
-            a loop. Off by default: on this CPU, vmapped convolutions made a whole update about 1.9x
-            slower (measured with an earlier form of benchmarks/speed/update_speed.py); worth
-            re-measuring on a GPU. Only the TorchRL path (``fast=False``) reads it.
-        fast: compute the losses with :class:`amtc.learning.fast_step.BoundTD3Losses`
-            (``bound_losses``: the same numbers as ``TD3Loss`` to the bit, without its per-forward
-            parameter swaps) and collect with ``FastExploration``; False runs
-            ``TD3Loss.value_loss`` / ``actor_loss``, the BC module and TorchRL's exploration
-            modules themselves (``bound_losses`` is None).
         device: where every network, optimiser state and batch lives.
+
+    ``loss`` (TorchRL's ``TD3Loss``) owns the parameters, the target networks and the value
+    estimator; the losses are computed on them by :class:`amtc.learning.td3_losses.BoundTD3Losses`
+    (``bound_losses``), the same numbers as ``TD3Loss``'s own forward to the bit without its
+    per-forward parameter swaps. The twin critics run one after the other: on this CPU,
+    TorchRL's vmapped critics made a whole update about 1.9x slower.
 
     ``actor`` is the policy to evaluate with (no noise); ``exploration_policy`` adds Gaussian
     noise (i.i.d. or Ornstein-Uhlenbeck, see ``TD3Hyperparameters.exploration_correlation``) and
-    clips the action to the box, for collection; ``collection_policy`` is the same policy as
-    collection runs it (:class:`amtc.learning.fast_exploration.FastExploration` on the fast path).
+    clips the action to the box, as TorchRL's modules do; ``collection_policy`` is the same
+    policy as collection runs it (:class:`amtc.learning.fast_exploration.FastExploration`).
     """
 
     def __init__(
@@ -178,8 +150,6 @@ class TD3Agent:
         action_spec: Bounded | None = None,
         hyperparameters: TD3Hyperparameters = TD3Hyperparameters(),
         bc_loss: BCLoss | None = None,
-        vmap_critics: bool = False,
-        fast: bool = True,
         device: torch.device | str = "cpu",
         time_step: float | None = None,
     ):
@@ -200,7 +170,7 @@ class TD3Agent:
             loss_function=hyperparameters.critic_loss,
             delay_actor=True,
             delay_qvalue=True,
-            deactivate_vmap=not vmap_critics,
+            deactivate_vmap=True,
         )
         if hyperparameters.target_range is None and not hyperparameters.n_step:
             self.loss.make_value_estimator(ValueEstimators.TD0, gamma=hyperparameters.gamma)
@@ -213,12 +183,11 @@ class TD3Agent:
                                terminated=keys.terminated)
             self.loss.make_value_estimator(estimator)
         self.target_updater = ForeachSoftUpdate(self.loss, tau=hyperparameters.tau)
-        self.bound_losses = BoundTD3Losses(self.loss, bc_loss) if fast else None
+        self.bound_losses = BoundTD3Losses(self.loss, bc_loss)
 
         self.exploration_module = make_exploration_module(hyperparameters, self.action_spec, self.device, time_step)
         self.exploration_policy = TensorDictSequential(self.actor, self.exploration_module)
-        self.collection_policy = (FastExploration(self.actor, self.exploration_module, self.action_spec) if fast
-                                  else self.exploration_policy)
+        self.collection_policy = FastExploration(self.actor, self.exploration_module, self.action_spec)
 
         # foreach: one kernel call per step for all parameters, the same numbers as the loop.
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=hyperparameters.actor_lr, foreach=True)
@@ -246,19 +215,13 @@ class TD3Agent:
         ``bc_distance``, on actor steps only. ``bc_batch`` (trace rows) is read on actor steps
         of an agent whose BC target is "trace"; other agents must not be given one.
         """
-        if bc_batch is not None and not (self._uses_bc() and self.bc_loss.target == "trace"):
-            raise ValueError("bc_batch is only used by an agent with a trace BC loss of weight > 0")
-        if self.needs_bc_batch and bc_batch is None:
-            raise ValueError("this actor step needs bc_batch: the agent's BC target is 'trace'")
+        self.check_bc_batch(bc_batch)
         actor_step = self.next_update_trains_actor
         batch = _on(batch, self.device)
         self.num_updates += 1
 
-        if self.bound_losses is not None:
-            prepared = self.bound_losses.prepare(batch)
-            loss_qvalue = self.bound_losses.value_loss(batch, prepared)
-        else:
-            loss_qvalue, _ = self.loss.value_loss(batch)
+        prepared = self.bound_losses.prepare(batch)
+        loss_qvalue = self.bound_losses.value_loss(batch, prepared)
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_qvalue.backward()
         self.critic_optimizer.step()
@@ -266,14 +229,10 @@ class TD3Agent:
         if not actor_step:
             return losses
 
-        if self.bound_losses is not None:
-            loss_actor = self.bound_losses.actor_loss(prepared)
-        else:
-            loss_actor, _ = self.loss.actor_loss(batch)
+        loss_actor = self.bound_losses.actor_loss(prepared)
         total = loss_actor
         if self._uses_bc():
-            bc_data = batch if self.bc_loss.target == "policy" else _on(bc_batch, self.device)
-            bc = self.bound_losses.bc(bc_data) if self.bound_losses is not None else self.bc_loss(bc_data)
+            bc = self.bound_losses.bc(self.bc_data(batch, bc_batch))
             total = total + bc["loss_bc"]
             losses["loss_bc"] = bc["loss_bc"].item()
             losses["bc_distance"] = bc["bc_distance"].item()
@@ -283,6 +242,18 @@ class TD3Agent:
         self.target_updater.step()
         losses["loss_actor"] = loss_actor.item()
         return losses
+
+    def bc_data(self, batch: TensorDictBase, bc_batch: TensorDictBase | None) -> TensorDictBase:
+        """The rows the BC term reads on an actor step: the batch itself for the ``policy`` target,
+        the trace rows for ``trace``."""
+        return batch if self.bc_loss.target == "policy" else _on(bc_batch, self.device)
+
+    def check_bc_batch(self, bc_batch: TensorDictBase | None) -> None:
+        """A ``ValueError`` unless ``bc_batch`` is what the next update reads (:attr:`needs_bc_batch`)."""
+        if bc_batch is not None and not (self._uses_bc() and self.bc_loss.target == "trace"):
+            raise ValueError("bc_batch is only used by an agent with a trace BC loss of weight > 0")
+        if self.needs_bc_batch and bc_batch is None:
+            raise ValueError("this actor step needs bc_batch: the agent's BC target is 'trace'")
 
     def state_dict(self) -> dict:
         """Networks, target networks, optimisers, exploration noise scale and update counter."""
@@ -318,8 +289,6 @@ def make_agent(
     bc_target: str | None = None,
     bc_weight: float = 0.0,
     teacher_actors: Sequence[TensorDictModule] = (),
-    vmap_critics: bool = False,
-    fast: bool = True,
     device: torch.device | str = "cpu",
     world: WorldSpec | None = None,
 ) -> TD3Agent:
@@ -342,8 +311,6 @@ def make_agent(
         action_spec=make_action_spec(device, world),
         hyperparameters=hyperparameters,
         bc_loss=bc_loss,
-        vmap_critics=vmap_critics,
-        fast=fast,
         device=device,
         time_step=world.time_step,
     )

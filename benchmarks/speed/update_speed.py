@@ -9,9 +9,9 @@ for the student and the first teacher:
   runs: sampling from the real buffers (:class:`amtc.learning.replay.BatchSampler`), the
   agent's ``TD3Agent.update`` (clipped n-step targets, the BC term on a trace batch, Adam, the
   soft target update) and the losses read back as floats;
-- **TorchRL path** (``--torchrl``): the same with ``TD3Agent(fast=False)``, TorchRL's
-  ``TD3Loss.value_loss`` / ``actor_loss`` and the BC module called as they are (the trainer's
-  step before the fast path);
+- **TorchRL path** (``--torchrl``): the same with TorchRL's ``TD3Loss.value_loss`` /
+  ``actor_loss`` and the BC module called as they are (``tests/td3_oracle.py``, the oracle the
+  package's bound losses are held to; the trainer's step before them);
 - **minimal**: :class:`MinimalTD3`, the same update written directly in PyTorch, as a
   CleanRL-style script would: the same network classes called as plain modules (two critic
   modules, a deep-copied target of each), the inputs computed once per batch, rows gathered
@@ -59,6 +59,7 @@ from amtc.learning.trials import TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from tests.td3_oracle import torchrl_update
 
 PRESETS = ("default", "cpu-random")
 
@@ -191,7 +192,7 @@ def measure_preset(preset: str = "default", *, episodes: int = 16, repeats: int 
         torch.manual_seed(config.seed)
         reference_agents = make_agents(config, torch.device("cpu"))
         for agent in reference_agents.values():
-            agent.bound_losses = None
+            _on_torchrl_path(agent)
     samplers = {group: BatchSampler(buffer) for group, buffer in buffers.items()}
     results = []
     for group in (STUDENT_GROUP, teacher_group(0)):
@@ -225,10 +226,15 @@ LEVERS = ("TorchRL TD3Loss, buffer.sample, loop Adam, SoftUpdate", "+ foreach Ad
 """The fast path's parts, added one at a time (each row of ``measure_levers`` adds the next)."""
 
 
+def _on_torchrl_path(agent: TD3Agent) -> None:
+    """``agent.update`` through TorchRL's own forward path (the tests' oracle) instead of the bound losses."""
+    agent.update = types.MethodType(lambda self, batch, bc_batch=None: torchrl_update(self, batch, bc_batch), agent)
+
+
 def _with_levers(agent: TD3Agent, count: int) -> None:
     """Take the last ``len(LEVERS) - 1 - count`` parts of the fast path off ``agent``."""
     if count < 3:
-        agent.bound_losses = None
+        _on_torchrl_path(agent)
     if count < 1:
         for optimizer in (agent.actor_optimizer, agent.critic_optimizer):
             for group in optimizer.param_groups:
@@ -265,7 +271,7 @@ def main(argv: list[str] | None = None) -> None:
                         help=f"repeatable; default: {' and '.join(PRESETS)}")
     parser.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
                         help="a config override for every preset, e.g. network.map_view=crop (repeatable)")
-    parser.add_argument("--torchrl", action="store_true", help="also time TorchRL's TD3Loss path (fast=False)")
+    parser.add_argument("--torchrl", action="store_true", help="also time TorchRL's TD3Loss forward path (the oracle)")
     parser.add_argument("--episodes", type=int, default=16, help="episodes of collection that fill the buffers")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--steps", type=int, default=32, help="gradient steps per repeat (even)")
@@ -288,7 +294,7 @@ def main(argv: list[str] | None = None) -> None:
                   f"median of {r['repeats']} x {r['steps']} gradient steps:")
             print(f"  trainer (amtc.experiment.train.update): {1000 * r['trainer_s']:7.2f} ms")
             if "torchrl_s" in r:
-                print(f"  TorchRL TD3Loss path (fast=False):      {1000 * r['torchrl_s']:7.2f} ms   "
+                print(f"  TorchRL TD3Loss forward path:           {1000 * r['torchrl_s']:7.2f} ms   "
                       f"({r['torchrl_over_minimal']:.2f}x minimal)")
             print(f"  minimal plain PyTorch:                  {1000 * r['minimal_s']:7.2f} ms")
             print(f"  ratio trainer / minimal:                {r['trainer_over_minimal']:7.2f}   (goal: at most 1.5)")

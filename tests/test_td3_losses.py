@@ -1,20 +1,22 @@
-"""The fast path (amtc.learning.fast_step) computes what TorchRL's TD3Loss and the BC module compute.
+"""The agents' TD3 losses (amtc.learning.td3_losses) compute what TorchRL's TD3Loss and the BC
+module compute on their own forward path (the oracle, tests/td3_oracle.py).
 
-Two agents built from the same seed, one on each path, are given the same batches: their losses,
-gradients and parameters must stay equal to the bit, step after step, for every kind of
-update the trainer runs (teachers, the student with n-step rows, clipped targets and trace or
-policy BC; state-only, cropped-map and whole-map networks).
+Two agents built from the same seed are given the same batches, one stepped by ``update``, the
+other by the oracle: their losses, gradients and parameters must stay equal to the bit, step after
+step, for every kind of update the trainer runs (teachers, the student with n-step rows, clipped
+targets and trace or policy BC; state-only, cropped-map and whole-map networks).
 """
 
 import dataclasses
 
 import pytest
 import torch
+from td3_oracle import torchrl_update
 from tensordict import TensorDict
 
-from amtc.learning.fast_step import BoundTD3Losses
 from amtc.learning.networks import MAP_SIZE, NetworkSpec
 from amtc.learning.td3 import TD3Hyperparameters, make_agent
+from amtc.learning.td3_losses import BoundTD3Losses
 
 LOW = torch.tensor([0.0, -0.6])
 HIGH = torch.tensor([1.0, 0.6])
@@ -49,23 +51,23 @@ def batch(size, state_dim, channels, seed, n_step=False, teachers=0, next_state=
 
 
 def pair(**kwargs):
-    """The same agent twice, from the same seed: on the fast path and on TorchRL's."""
+    """The same agent twice, from the same seed: one for ``update``, one for the oracle."""
     agents = []
-    for fast in (True, False):
+    for _ in range(2):
         torch.manual_seed(0)
-        agents.append(make_agent(fast=fast, **kwargs))
+        agents.append(make_agent(**kwargs))
     return agents
 
 
 def run_both(agents, batches, bc_batches=None):
     """Each agent's losses and parameters after every update; both start from the same RNG state."""
     history = []
-    for agent in agents:
+    for agent, step in zip(agents, (lambda agent, data, bc: agent.update(data, bc_batch=bc), torchrl_update)):
         torch.manual_seed(1)
         steps = []
         for i, data in enumerate(batches):
             bc = bc_batches[i] if bc_batches is not None and agent.needs_bc_batch else None
-            losses = agent.update(data, bc_batch=bc)
+            losses = step(agent, data, bc)
             critic = agent.critic_optimizer.param_groups[0]["params"]
             grads = [None if p.grad is None else p.grad.clone() for p in critic]
             params = [t.detach().clone() for t in agent.loss.state_dict().values()]
@@ -123,7 +125,7 @@ def test_fast_path_reads_the_parameters_the_optimisers_and_target_updates_change
 
 
 def test_fast_path_refuses_networks_it_cannot_bind():
-    agent = make_agent(state_dim=7, map_channels=2, network=STATE_ONLY, fast=False)
+    agent = make_agent(state_dim=7, map_channels=2, network=STATE_ONLY)
     agent.loss.actor_network.module = torch.nn.Identity()
     with pytest.raises(TypeError, match="ConvActor"):
         BoundTD3Losses(agent.loss)

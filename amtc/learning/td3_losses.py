@@ -1,4 +1,5 @@
-"""TorchRL's TD3 losses computed on parameters bound once, for a gradient step near PyTorch's own cost.
+"""TD3's losses as every agent computes them: TorchRL's ``TD3Loss`` on parameters bound once, its
+clipped TD(0) / n-step target, and the soft update of the targets.
 
 ``TD3Loss`` keeps each network's parameters in a ``TensorDictParams`` and swaps them into the
 module (``to_module``) on every forward: the target actor, the twin critics one after the other,
@@ -15,23 +16,52 @@ losses from the same tensors, the loss module's own parameters, targets and valu
   value estimator for the target, the same reductions.
 
 So the losses, gradients and every later parameter are the same as ``TD3Loss.value_loss`` /
-``actor_loss`` give, to the bit (``tests/test_fast_step.py``); the action of the second critic,
-which TD3Loss also computes in the actor loss but does not use, is skipped.
+``actor_loss`` give, to the bit: ``tests/test_td3_losses.py`` holds them to TorchRL's own forward
+path (``tests/td3_oracle.py``), the oracle; the action of the second critic, which TD3Loss also
+computes in the actor loss but does not use, is skipped.
 
+:class:`ClippedTD0Estimator` is the value estimator ``TD3Loss`` owns: TorchRL's TD(0) target,
+clipped to the return range, bootstrapping n-step rows with ``gamma^m``.
 :class:`ForeachSoftUpdate` is TorchRL's ``SoftUpdate`` with its lerp done by one foreach call.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import SoftUpdate, TD3Loss
 from torchrl.objectives.utils import distance_loss
+from torchrl.objectives.value import TD0Estimator
 
 from amtc.learning.bc_loss import BCLoss
 from amtc.learning.networks import ConvActor, ConvCritic, EncoderInputs
+
+
+class ClippedTD0Estimator(TD0Estimator):
+    """TorchRL's TD(0) target, clipped to ``[low, high]``; with ``n_step``, a batch must say how many
+    steps each transition spans (``steps_to_next_obs``), which TD(0) turns into ``gamma^m``.
+
+    With sparse rewards the returns are bounded (:func:`amtc.envs.rules.return_range`), but a
+    critic extrapolates past the bounds where it has seen few successes (the student's goals
+    behind the car, where a trained critic was measured at -1.35 to -0.26 with returns in
+    [0, 5]); bootstrapping then carries the error on. Andrychowicz et al. (2017) clip the targets
+    of hindsight DDPG to the return range for this.
+    """
+
+    def __init__(self, *, low: float = -math.inf, high: float = math.inf, n_step: bool = False, **kwargs):
+        super().__init__(**kwargs)
+        self.low, self.high = float(low), float(high)
+        self.n_step = n_step
+
+    def value_estimate(self, tensordict, *args, **kwargs) -> torch.Tensor:
+        steps = self.tensor_keys.steps_to_next_obs
+        if self.n_step and tensordict.get(steps, None) is None:
+            raise KeyError(f"the batch has no {steps!r}: n-step transitions bootstrap with their own "
+                           "discount gamma^m, and without m it would be gamma")
+        return super().value_estimate(tensordict, *args, **kwargs).clamp(self.low, self.high)
 
 
 class PreparedBatch(NamedTuple):
