@@ -1,4 +1,4 @@
-# Paper run: 2 teachers x 2 goals, behaviour cloning of the teachers' policies (beta 1). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: 2 teachers x 2 goals, BC on the teachers' policies; paper settings, for a GPU.
 episodes: 10000
 game:
   n_teachers: 2

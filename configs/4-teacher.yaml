@@ -1,4 +1,4 @@
-# Paper run: 4 teachers x 1 goal, behaviour cloning of the teachers' policies (beta 1). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: 4 teachers x 1 goal, BC on the teachers' policies; paper settings, for a GPU.
 episodes: 10000
 game:
   n_teachers: 4

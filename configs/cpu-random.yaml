@@ -1,4 +1,4 @@
-# The paper's obstacles at CPU scale: the default run (1 teacher x 4 goals, 60/90-step trials, trace BC, hindsight relabelling, sparse adversarial rewards) in the random layout (five 2 x 2 m boxes, new ones every trial), its networks reading a 21 x 21-pixel (6.7 m) window of the map around the car, without the default's target clipping, pose-free inputs and 10-step returns (measured before them). Held-out goals 2-5 m away on fresh random layouts, and the racetrack; at the end, 50 harder goals 5-8 m away (150 steps each). About an hour on 2 CPU cores (docs/results.md).
+# The default run in the paper's random obstacle layout, its networks reading a map window.
 episodes: 360
 game:
   layout: random

@@ -1,4 +1,4 @@
-# The student alone with hindsight relabelling: the no-curriculum baseline plus 4 relabelled goals per student transition (future strategy), paper settings otherwise; a condition of the sweep. ~10k episodes; meant for a GPU.
+# The student alone with hindsight relabelling (no-curriculum plus HER); paper settings, for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

@@ -1,4 +1,4 @@
-# The second world: Gymnasium-Robotics' PointMaze (the UMaze, MuJoCo; pip install -e ".[maze]"), played as the default plays the car: 1 teacher x 4 goals, 100-step drives, 150-step attempts (the ball covers up to 7.5 m in 150 steps; the UMaze's longest way round is about 7 m), trace BC, hindsight relabelling, sparse adversarial rewards, state-only 64-64 networks (the ball has no heading, so no body-frame features). Success within 0.45 m, as PointMaze's own. Held-out and test goals: free points of the maze at least 2 m from their start, reachable round its walls (docs/world.md). The replay buffer keeps the whole run (1,000,000 transitions; each student transition is stored 5 times with relabelling): with 200,000 it held only the last ~100 episodes and the student fell from 0.84 to 0.54 held-out success after episode 440 (docs/results.md).
+# The default's method in Gymnasium-Robotics' PointMaze (the UMaze; needs the maze extra).
 episodes: 720
 game:
   world: point_maze

@@ -1,4 +1,4 @@
-# Paper run: no-BC baseline, 1 teacher x 4 goals, BC weight 0. Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: the no-BC baseline, 1 teacher x 4 goals with BC weight 0; for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

@@ -1,4 +1,4 @@
-# Paper run: no-curriculum baseline, the student alone on 4 random free-space goals an episode (no teacher, so no BC). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: the no-curriculum baseline, the student alone on random goals; for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

@@ -1,4 +1,4 @@
-# Paper run: random-teacher baseline, 1 teacher x 4 goals acting uniformly at random and never learning, BC on. Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: the random-teacher baseline, 1 teacher x 4 goals acting at random; for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

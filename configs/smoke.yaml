@@ -1,4 +1,4 @@
-# Smoke test: every code path of training (warm-up, updates, evaluation, checkpoint) in under a minute on 2 CPU cores, with the default preset's car-frame features and correlated exploration; not meant to learn.
+# Smoke test: every code path of training in under a minute; learns nothing.
 episodes: 4
 game:
   teacher_steps: 40

@@ -1,4 +1,4 @@
-# Teachers with hindsight relabelling: the trace-bc run (1 teacher x 4 goals, BC on the teacher's goal-relabelled trace) plus 4 relabelled goals per student transition (future strategy), paper settings otherwise; a condition of the sweep. ~10k episodes; meant for a GPU.
+# Teachers with hindsight relabelling: trace-bc plus HER; paper settings, for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

@@ -1,4 +1,4 @@
-# Paper run: 1 teacher x 4 goals, behaviour cloning of the teacher's recorded trace (goal-relabelled actions). Paper hyper-parameters and network, ~10k episodes as in the paper; meant for a GPU.
+# Paper run: 1 teacher x 4 goals, BC on the teacher's recorded trace; for a GPU.
 episodes: 10000
 game:
   n_teachers: 1

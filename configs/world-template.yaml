@@ -1,4 +1,4 @@
-# Template for a world of one's own (docs/world.md): the default's method, network and budget with nothing only the car has; run it as --config world-template --import MODULE game.world=NAME and set the lengths and radius below for your body.
+# Template for a world of one's own (docs/world.md): the default's method, no car-only keys.
 episodes: 200
 game:
   teacher_steps: 60       # a teacher's drive, in steps of your world's time_step

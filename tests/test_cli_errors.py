@@ -15,6 +15,7 @@ from amtc.experiment.config import ConfigError, load_config
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_a_config_error_after_the_simulator_loads_prints_only_the_error_line(tmp_path):
     """game.n_boxes=1000 is refused once the arena is built, after PyBullet's import (which prints
     its build time to stderr)."""
@@ -31,6 +32,7 @@ def test_a_config_error_after_the_simulator_loads_prints_only_the_error_line(tmp
 
 
 @pytest.mark.parametrize("module", ["amtc.envs.world", "amtc.envs.point_maze"])
+@pytest.mark.slow
 def test_building_a_world_prints_nothing(module):
     if module == "amtc.envs.point_maze":
         pytest.importorskip("gymnasium_robotics")
@@ -89,6 +91,7 @@ def maze_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_a_layout_file_for_a_maze_run_is_one_error_line(maze_run, tmp_path, capsys):
     layout = tmp_path / "boxes.yaml"
     layout.write_text("- {x: 3, y: 3, size_x: 1, size_y: 1}\n")

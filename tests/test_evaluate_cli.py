@@ -25,6 +25,8 @@ from amtc.experiment.files import UserError
 from amtc.experiment.pretrained import export_student, pretrained
 from amtc.experiment.run_dir import RunDir
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 REPO = Path(__file__).resolve().parent.parent
 
 

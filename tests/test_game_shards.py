@@ -11,6 +11,8 @@ from uniform_policy import uniform_curriculum_policy
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 # Episodes of 2 trials x 11 turns: 3 batches of 8 turns cross an episode end and its reset.
 GAME = dict(n_teachers=2, goals_per_teacher=1, teacher_steps=6, student_steps=5, layout="random")
 

@@ -1,6 +1,9 @@
+import pytest
+
 from benchmarks.learning.goal_spread import SETTINGS, spread
 
 
+@pytest.mark.slow
 def test_correlated_exploration_spreads_the_teachers_goals_wider_than_iid_noise():
     paper = SETTINGS["i.i.d. Gaussian, std 0.1 (paper)"]
     default = SETTINGS["Ornstein-Uhlenbeck, rho 0.9, std 0.5 (default)"]

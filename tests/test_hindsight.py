@@ -212,6 +212,7 @@ def test_map_view_and_crop_are_checked_and_a_crop_network_sees_only_the_window()
         assert not torch.equal(actor(near)["action"][0], base[0])
 
 
+@pytest.mark.slow
 def test_a_run_with_relabelling_drives_and_no_maps_resumes_exactly(tmp_path):
     from amtc.experiment.run_dir import TIME_COLUMNS, metric_columns
     from amtc.experiment.train import train

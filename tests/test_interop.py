@@ -82,6 +82,7 @@ def test_plain_loop_snippet_sums_every_reward_of_the_episode():
     assert returns["teacher_0"] + returns["teacher_1"] + 2 * student == 5.0 * 4
 
 
+@pytest.mark.slow
 def test_tianshou_collector_rewards_equal_the_games():
     namespace = run_snippet("tianshou")
     buffer, returns = namespace["collector"].buffer, namespace["returns"]

@@ -20,6 +20,8 @@ from benchmarks.learning.learning_speed import (
     tenths,
 )
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 
 def curve(*points):
     """Points from (wall_time, env_steps, test success) triples; the held-out success is the test's."""

@@ -18,6 +18,8 @@ SHOW_PRESETS = ("import sys; sys.path[:0] = sys.argv[1:]; "
 """Run with ``python -S`` (no site processing, so no editable-install finder) and the folders to
 import from as arguments: prints where the presets were found."""
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):

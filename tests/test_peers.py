@@ -72,6 +72,7 @@ def test_the_goal_env_convention_pays_0_on_reaching_and_ends_the_attempt_else_mi
 
 
 @pytest.mark.parametrize("name", ["td3-net64", "sac-net64"])
+@pytest.mark.slow
 def test_relabelled_transitions_earn_0_or_minus_1_and_a_relabelled_success_does_not_end_the_episode(config, name):
     """Under 0 / -1, HER's relabelled successes keep their stored episode end (not done) and earn 0: staying
     on the goal costs nothing, and no target can exceed 0."""
@@ -117,6 +118,7 @@ def test_best_names_the_winner_of_the_committed_tuning_runs():
             assert BEST[algorithm] == names[0]
 
 
+@pytest.mark.slow
 def test_a_short_tuning_commits_each_run_reports_the_winner_and_resumes_without_rerunning(tmp_path, monkeypatch,
                                                                                            capsys):
     pytest.importorskip("stable_baselines3")

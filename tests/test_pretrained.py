@@ -26,6 +26,7 @@ def test_the_default_and_random_layout_students_ship_with_their_runs_provenance(
 
 
 @pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.slow
 def test_a_shipped_student_reaches_its_documented_success(name):
     student = pretrained(name)
     sets = make_eval_sets(student.config, test=True)
@@ -88,6 +89,7 @@ def test_bad_observations_and_names_are_clear_errors():
         pretrained("nope")
 
 
+@pytest.mark.slow
 def test_evaluate_shows_a_shipped_student_with_no_run_folder(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     gif = tmp_path / "demo.gif"

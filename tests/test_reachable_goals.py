@@ -1,5 +1,7 @@
 import math
 
+import pytest
+
 from amtc.envs.layouts import EMPTY
 from amtc.experiment.evaluation import EvalCase
 from benchmarks.learning.reachable_goals import reachable
@@ -16,6 +18,7 @@ def test_pursuit_reaches_a_goal_ahead_a_turn_reaches_one_behind_and_time_bounds_
     assert reachable([behind, far_behind], max_steps=30, success_radius=1.0).tolist() == [False, False]
 
 
+@pytest.mark.slow
 def test_margins_count_the_turns_that_reach_a_goal_behind_and_the_fewest_steps_they_need():
     from benchmarks.learning.reachable_goals import family, margins
 

@@ -1,6 +1,9 @@
+import pytest
+
 from benchmarks.learning.reference_policies import measure
 
 
+@pytest.mark.slow
 def test_default_held_out_goals_are_reachable_by_pursuit_and_not_by_driving_straight():
     results = measure(None)
     assert results["pursuit/train"]["success_rate"] >= 0.6

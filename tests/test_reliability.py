@@ -119,6 +119,7 @@ def _game_workers() -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+@pytest.mark.slow
 def test_a_failing_run_leaves_no_worker_process_and_keeps_its_traceback(tmp_path, monkeypatch):
     seen = []
 

@@ -23,6 +23,8 @@ from amtc.experiment.files import atomic_torch_save_checksummed
 from amtc.experiment.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
 from amtc.experiment.train import train
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 REPO = Path(__file__).resolve().parent.parent
 OVERRIDES = ["episodes=6"]
 DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]

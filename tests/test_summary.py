@@ -9,6 +9,8 @@ from benchmarks.study.claims import CLAIMS
 from benchmarks.study.figures import ALL_CONDITIONS_FILE, REWARD_FILE, claim_file
 from benchmarks.study.summary import Options, main, make_summary
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 FAST = Options(resamples=300, curve_resamples=20)
 NUMBERS = Options(resamples=300, figures=False)
 FINALS = {"1x4": 0.80, "2x2": 0.82, "4x1": 0.85, "random-teacher": 0.60, "no-bc": 0.30, "no-her": 0.50,

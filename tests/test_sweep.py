@@ -398,6 +398,7 @@ def test_override_takes_several_key_values_and_may_be_repeated(tmp_path, capsys)
     assert "td3.lr=0.001 td3.tau=0.01 bc.weight=0.5 seed=0" in line
 
 
+@pytest.mark.slow
 def test_ray_option_errors_are_clean_under_python_m(tmp_path):
     """Run as ``python -m benchmarks.study.sweep`` (its module is then ``__main__``), the Ray
     backend's errors are still the driver's ``SweepError``: one line, exit 2."""

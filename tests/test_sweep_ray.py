@@ -24,6 +24,8 @@ from benchmarks.study.ray_backend import RayOptions, placement_warnings, run_swe
 from benchmarks.study.runs import run_state  # noqa: E402
 from benchmarks.study.sweep import main, plan  # noqa: E402
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 BUDGET = 900
 """Four smoke episodes, a checkpoint after each: room to kill a run between its first and last."""
 SEEDS = (0, 1)

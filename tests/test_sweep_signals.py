@@ -17,7 +17,8 @@ REPO = Path(__file__).resolve().parent.parent
 SWEEP = ["--presets", "smoke", "--seeds", "0", "--env-steps", "5000", "--jobs", "1"]
 """One smoke run, with a budget it never reaches here: a checkpoint after every episode."""
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")
+pytestmark = [pytest.mark.slow,  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+              pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal: Linux")]
 
 
 def default_hangup() -> None:

@@ -32,6 +32,7 @@ def smoke_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_smoke_preset_trains_end_to_end_through_the_cli(smoke_run):
     rows = read_rows(smoke_run)
     assert rows and list(rows[0]) == metric_columns(1)
@@ -114,6 +115,7 @@ def test_every_paper_preset_builds_its_agents(preset):
     assert (bc is not None) == (config.bc.weight > 0)
 
 
+@pytest.mark.slow
 def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_path):
     out, finished = train(load_config("smoke", ["game.curriculum=random", "bc.target=trace", "episodes=6"]),
                           tmp_path / "random")
@@ -123,6 +125,7 @@ def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_pat
     assert any(row["loss_bc"] != "" for row in metrics)
 
 
+@pytest.mark.slow
 def test_the_student_can_take_more_gradient_steps_than_the_teachers(tmp_path):
     from amtc.experiment.checkpoint import load_checkpoint
     from amtc.experiment.run_dir import RunDir

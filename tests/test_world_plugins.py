@@ -16,6 +16,8 @@ from amtc.envs import worlds
 from amtc.experiment.cli import train_main
 from amtc.experiment.config import ConfigError, load_config, read_config
 
+pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
+
 REPO = Path(__file__).resolve().parent.parent
 PAGE = REPO / "docs" / "world.md"
 SHORT_RUN = ["--config", "world-template", "game.world=floor", "game.success_radius=0.3", "episodes=4",
