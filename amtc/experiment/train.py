@@ -25,7 +25,9 @@ import math
 import signal
 import time
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 from tensorboard.compat.proto.event_pb2 import Event, SessionLog
@@ -231,134 +233,217 @@ def train(config: Config | None, out: str | Path, resume: bool = False,
     a new run's folder is made, so a bad value leaves no folder behind. The env, its worker
     processes and the folder's lock are released however the run ends.
     """
-    cleanup = contextlib.ExitStack()
-    try:
-        if resume:
-            run = RunDir.open(out)
-            cleanup.callback(run.close)
-            config, checkpoint = _resume_point(run, episodes)
-            if checkpoint is None:
-                cleanup.close()
-                return run.path, True
-            checkpoint = checkpoint.data
-        else:
-            if episodes is not None:
-                raise ValueError("episodes extends a resumed run; a new run takes it in its config")
-            RunDir.check_new(out)
-            config = with_world_import(config)
-            checkpoint = None
-        device = resolve_device(config)
-        torch.set_num_threads(config.threads)
-        torch.manual_seed(config.seed)
-        env, agents, buffers, eval_sets, hard_set, eval_pool = _build(config, device, cleanup)
-        if not resume:
-            run = RunDir.create(out, config)
-            cleanup.callback(run.close)
-        assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config), world=run_world(config))
-        trial_log = TrialLog(run.trials, config.collector.num_envs)
-        relabeller = make_relabeller(config)
-        n_step = make_n_step(config)
-        maps = reads_maps(config)
-        state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
-                           next_eval=config.eval.every_episodes,
-                           next_checkpoint=config.log.checkpoint_every_episodes)
-        if checkpoint is not None:
-            for group, agent in agents.items():
-                agent.load_state_dict(checkpoint["agents"][group])
-            for group, buffer in buffers.items():
-                load_buffer_state_dict(buffer, checkpoint["buffers"][group])
-            env.load_state_dict(checkpoint["env"])
-            assembler.load_state_dict(checkpoint["assembler"])
-            trial_log.load_state_dict(checkpoint.get("trial_log"))
-            state = TrainState.from_state_dict(checkpoint["state"])
-            run.metrics.truncate_after(state.episodes)
-            run.metrics.clear(HARD_COLUMNS)
-            run.final_attempts_path.unlink(missing_ok=True)
-            run.trials.truncate_after(state.episodes)
-            logger.info("resuming %s after episode %d", run.path, state.episodes)
-        policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
-                                  config.game.n_teachers, device=device)
-        collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
-        cleanup.callback(collector.shutdown)
-        if checkpoint is not None:
-            policy.load_memory_state_dict(checkpoint["exploration_memory"])
-            torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
-        tb = TensorboardLogger(exp_name="", log_dir=str(run.tensorboard)) if config.log.tensorboard else None
-        if tb is not None and checkpoint is not None:
-            purge_tensorboard_after(tb, state.episodes)
-        bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode",
-                   disable=not config.log.progress_bar)
-        cleanup.callback(bar.close)
-    except BaseException:
-        cleanup.close()
-        raise
-    started = time.perf_counter() - state.wall_time
-    student_steps = config.td3.student_gradient_steps or config.td3.gradient_steps
     finished = False
-
-    samplers = {group: BatchSampler(buffer) for group, buffer in buffers.items()}
-
-    with cleanup, _StopRequest() as stop_request:
-        for batch in timed(collector, state, "collect"):
-            state.env_steps += batch.numel()
-            state.teacher_steps += int((batch["phase"] == TEACHER_PHASE).sum())
-            state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
-            with state.timing("store"):
-                trials = assembler.add(batch)
-                for trial in trials:
-                    store(trial, buffers, relabeller, maps, drives=config.her.traces, n_step=n_step)
-                    state.record(trial, config.game.curriculum)
-                trial_log.add(trials, state.episodes, state.env_steps)
-            if not state.warming_up:
-                with state.timing("update"):
-                    for trial in trials:
-                        group = teacher_group(trial.record.teacher_index)
-                        learners = [(group, "teacher", None, config.td3.gradient_steps)] if group in agents else []
-                        learners.append((STUDENT_GROUP, "student", samplers.get("trace"), student_steps))
-                        for name, prefix, trace, steps in learners:
-                            step_losses = update(agents[name], samplers[name], steps, trace)
-                            for key, value in step_losses.items():
-                                state.losses[f"{prefix}_{key}"].append(value)
-                            if step_losses:
-                                state.gradient_steps += steps
-            done = int(batch["next", "episode_done"].sum())
-            state.episodes += done
-            bar.update(done)
-            state.wall_time = time.perf_counter() - started
-            if state.warming_up and state.episodes >= config.collector.warmup_episodes:
-                state.warming_up = False
-                policy.policies = make_policies(config, agents, explore=True)
-            finished = end_reached(config, state.episodes, state.env_steps)
-            if state.episodes >= state.next_eval or finished:
-                every = config.eval.every_episodes
-                state.next_eval = (state.episodes // every + 1) * every
-                with state.timing("eval"):
-                    actor = agents[STUDENT_GROUP].actor
-                    results = evaluate(actor, eval_sets, config, device, pool=eval_pool, contacts=finished)
-                    if finished:
-                        results.update(evaluate(actor, hard_set, config, device, contacts=True,
-                                                max_steps=config.eval.hard_max_steps))
-                        write_final_attempts(run.final_attempts_path, {**eval_sets, **hard_set}, results)
-                state.wall_time = time.perf_counter() - started
-                state.last_success = results["train"].success_rate
-                logger.info("%s", evaluation_line(state.episodes, results))
-                row = state.metrics_row(results)
-                run.metrics.append(row)
-                state.losses.clear()
-                if tb is not None:
-                    for key, value in row.items():
-                        if key != "episode" and value is not None:
-                            tb.log_scalar(key, float(value), step=state.episodes)
-            if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
-                every = config.log.checkpoint_every_episodes
-                state.next_checkpoint = (state.episodes // every + 1) * every
-                with state.timing("checkpoint"):
-                    save_checkpoint(run, state, agents, buffers, env, assembler, policy, trial_log,
-                                    finished=finished)
-            bar.set_postfix(success="-" if math.isnan(state.last_success) else f"{state.last_success:.2f}",
-                            steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
-            if finished or stop_request.requested:
-                break
-    state.wall_time = time.perf_counter() - started
+    with contextlib.ExitStack() as cleanup:
+        run = _start(config, out, resume, episodes, cleanup)
+        if run is None:
+            return Path(out), True
+        state = run.state
+        with _StopRequest() as stop_request:
+            for batch in timed(run.collector, state, "collect"):
+                trials = run.store(batch)
+                if not state.warming_up:
+                    with state.timing("update"):
+                        run.learners.update(trials, state)
+                run.count_episodes(batch)
+                finished = end_reached(run.config, state.episodes, state.env_steps)
+                if state.episodes >= state.next_eval or finished:
+                    run.evaluate_and_log(finished)
+                if state.episodes >= state.next_checkpoint or finished or stop_request.requested:
+                    run.checkpoint(finished)
+                run.show_progress()
+                if finished or stop_request.requested:
+                    break
+    state.wall_time = time.perf_counter() - run.started
     logger.info("time %s", state.time_split())
-    return run.path, finished
+    return run.folder.path, finished
+
+
+@dataclass
+class Learners:
+    """The agents that learn, the samplers of their replay buffers and their gradient steps per
+    update: Algorithm 1's updates, one of the teacher who set each finished trial's goal and one
+    of the student, counted per trial."""
+
+    agents: dict[str, TD3Agent]
+    samplers: dict[str, BatchSampler]
+    teacher_steps: int
+    student_steps: int
+
+    @classmethod
+    def make(cls, config: Config, agents: dict[str, TD3Agent], buffers: dict) -> Learners:
+        student_steps = config.td3.student_gradient_steps or config.td3.gradient_steps
+        return cls(agents, {group: BatchSampler(buffer) for group, buffer in buffers.items()},
+                   config.td3.gradient_steps, student_steps)
+
+    def update(self, trials: list[Trial], state: TrainState) -> None:
+        """The updates of ``trials``, their losses and gradient steps counted in ``state``."""
+        for trial in trials:
+            teacher = teacher_group(trial.record.teacher_index)
+            jobs = [(teacher, "teacher", None, self.teacher_steps)] if teacher in self.agents else []
+            jobs.append((STUDENT_GROUP, "student", self.samplers.get("trace"), self.student_steps))
+            for group, role, trace, steps in jobs:
+                losses = update(self.agents[group], self.samplers[group], steps, trace)
+                for key, value in losses.items():
+                    state.losses[f"{role}_{key}"].append(value)
+                if losses:
+                    state.gradient_steps += steps
+
+
+@dataclass
+class _Run:
+    """What a run holds from one batch to the next, and the loop's steps on it."""
+
+    config: Config
+    folder: RunDir
+    device: torch.device
+    env: Any
+    agents: dict[str, TD3Agent]
+    buffers: dict
+    learners: Learners
+    eval_sets: dict
+    hard_set: dict
+    eval_pool: Any
+    assembler: TrialAssembler
+    trial_log: TrialLog
+    relabeller: HindsightRelabeller | None
+    n_step: NStep | None
+    maps: bool
+    state: TrainState
+    policy: CurriculumPolicy
+    collector: Any
+    tb: TensorboardLogger | None
+    bar: Any
+    started: float = 0.0
+
+    def store(self, batch) -> list[Trial]:
+        """Count the batch's turns, cut it into finished trials and store them (:func:`store`)."""
+        state, config = self.state, self.config
+        state.env_steps += batch.numel()
+        state.teacher_steps += int((batch["phase"] == TEACHER_PHASE).sum())
+        state.student_steps += int((batch["phase"] == STUDENT_PHASE).sum())
+        with state.timing("store"):
+            trials = self.assembler.add(batch)
+            for trial in trials:
+                store(trial, self.buffers, self.relabeller, self.maps, drives=config.her.traces, n_step=self.n_step)
+                state.record(trial, config.game.curriculum)
+            self.trial_log.add(trials, state.episodes, state.env_steps)
+        return trials
+
+    def count_episodes(self, batch) -> None:
+        """The episodes the batch ended, and the end of the warm-up (the policies start exploring)."""
+        state = self.state
+        done = int(batch["next", "episode_done"].sum())
+        state.episodes += done
+        self.bar.update(done)
+        state.wall_time = time.perf_counter() - self.started
+        if state.warming_up and state.episodes >= self.config.collector.warmup_episodes:
+            state.warming_up = False
+            self.policy.policies = make_policies(self.config, self.agents, explore=True)
+
+    def evaluate_and_log(self, finished: bool) -> None:
+        """The noise-free evaluation (and at the end the harder set and the final attempts), its
+        metrics row in ``metrics.csv``, TensorBoard and the log."""
+        state, config = self.state, self.config
+        every = config.eval.every_episodes
+        state.next_eval = (state.episodes // every + 1) * every
+        with state.timing("eval"):
+            actor = self.agents[STUDENT_GROUP].actor
+            results = evaluate(actor, self.eval_sets, config, self.device, pool=self.eval_pool, contacts=finished)
+            if finished:
+                results.update(evaluate(actor, self.hard_set, config, self.device, contacts=True,
+                                        max_steps=config.eval.hard_max_steps))
+                write_final_attempts(self.folder.final_attempts_path, {**self.eval_sets, **self.hard_set}, results)
+        state.wall_time = time.perf_counter() - self.started
+        state.last_success = results["train"].success_rate
+        logger.info("%s", evaluation_line(state.episodes, results))
+        row = state.metrics_row(results)
+        self.folder.metrics.append(row)
+        state.losses.clear()
+        if self.tb is not None:
+            for key, value in row.items():
+                if key != "episode" and value is not None:
+                    self.tb.log_scalar(key, float(value), step=state.episodes)
+
+    def checkpoint(self, finished: bool) -> None:
+        """A checkpoint of everything the run needs to go on exactly."""
+        state = self.state
+        every = self.config.log.checkpoint_every_episodes
+        state.next_checkpoint = (state.episodes // every + 1) * every
+        with state.timing("checkpoint"):
+            save_checkpoint(self.folder, state, self.agents, self.buffers, self.env, self.assembler, self.policy,
+                            self.trial_log, finished=finished)
+
+    def show_progress(self) -> None:
+        state = self.state
+        self.bar.set_postfix(success="-" if math.isnan(state.last_success) else f"{state.last_success:.2f}",
+                             steps_per_s=f"{state.env_steps / max(state.wall_time, 1e-9):.0f}")
+
+
+def _start(config: Config | None, out: str | Path, resume: bool, episodes: int | None,
+           cleanup: contextlib.ExitStack) -> _Run | None:
+    """Everything a run needs, built from its config (a new run's folder made only once all of it
+    is), and restored from the newest checkpoint when resuming; None when a resumed run had
+    already finished."""
+    if resume:
+        folder = RunDir.open(out)
+        cleanup.callback(folder.close)
+        config, loaded = _resume_point(folder, episodes)
+        if loaded is None:
+            return None
+        checkpoint = loaded.data
+    else:
+        if episodes is not None:
+            raise ValueError("episodes extends a resumed run; a new run takes it in its config")
+        RunDir.check_new(out)
+        config, checkpoint = with_world_import(config), None
+    device = resolve_device(config)
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    env, agents, buffers, eval_sets, hard_set, eval_pool = _build(config, device, cleanup)
+    if not resume:
+        folder = RunDir.create(out, config)
+        cleanup.callback(folder.close)
+    assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config), world=run_world(config))
+    trial_log = TrialLog(folder.trials, config.collector.num_envs)
+    state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
+                       next_eval=config.eval.every_episodes, next_checkpoint=config.log.checkpoint_every_episodes)
+    if checkpoint is not None:
+        state = _restore(checkpoint, folder, agents, buffers, env, assembler, trial_log)
+    policy = CurriculumPolicy(make_policies(config, agents, explore=not state.warming_up),
+                              config.game.n_teachers, device=device)
+    collector = make_collector(env, policy, frames_per_batch=config.collector.num_envs * TURNS_PER_BATCH)
+    cleanup.callback(collector.shutdown)
+    if checkpoint is not None:
+        policy.load_memory_state_dict(checkpoint["exploration_memory"])
+        torch.set_rng_state(checkpoint["torch_rng"])  # after the collector's own start-up draws
+    tb = TensorboardLogger(exp_name="", log_dir=str(folder.tensorboard)) if config.log.tensorboard else None
+    if tb is not None and checkpoint is not None:
+        purge_tensorboard_after(tb, state.episodes)
+    bar = tqdm(total=config.episodes, initial=state.episodes, unit="episode", disable=not config.log.progress_bar)
+    cleanup.callback(bar.close)
+    return _Run(config=config, folder=folder, device=device, env=env, agents=agents, buffers=buffers,
+                learners=Learners.make(config, agents, buffers), eval_sets=eval_sets, hard_set=hard_set,
+                eval_pool=eval_pool, assembler=assembler, trial_log=trial_log, relabeller=make_relabeller(config),
+                n_step=make_n_step(config), maps=reads_maps(config), state=state, policy=policy,
+                collector=collector, tb=tb, bar=bar, started=time.perf_counter() - state.wall_time)
+
+
+def _restore(checkpoint: dict, folder: RunDir, agents: dict, buffers: dict, env, assembler: TrialAssembler,
+             trial_log: TrialLog) -> TrainState:
+    """The learners, buffers, games and logs of ``checkpoint`` back in place; the run folder's
+    tables cut back to it. Returns its counters."""
+    for group, agent in agents.items():
+        agent.load_state_dict(checkpoint["agents"][group])
+    for group, buffer in buffers.items():
+        load_buffer_state_dict(buffer, checkpoint["buffers"][group])
+    env.load_state_dict(checkpoint["env"])
+    assembler.load_state_dict(checkpoint["assembler"])
+    trial_log.load_state_dict(checkpoint.get("trial_log"))
+    state = TrainState.from_state_dict(checkpoint["state"])
+    folder.metrics.truncate_after(state.episodes)
+    folder.metrics.clear(HARD_COLUMNS)
+    folder.final_attempts_path.unlink(missing_ok=True)
+    folder.trials.truncate_after(state.episodes)
+    logger.info("resuming %s after episode %d", folder.path, state.episodes)
+    return state
