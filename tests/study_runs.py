@@ -5,8 +5,9 @@ and a ``command.txt`` naming a commit."""
 import csv
 from pathlib import Path
 
-from amtc.experiment.config import Config, save_config
-from amtc.experiment.run_dir import metric_columns
+from amtc.runs.config import save_config
+from amtc.runs.run_dir import metric_columns
+from amtc.runs.sections import Config
 from benchmarks.study.committed import COMMAND_FILE, Source, command_text
 from benchmarks.study.conditions import study_condition
 from benchmarks.study.sweep import plan

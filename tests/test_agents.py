@@ -326,7 +326,8 @@ def test_return_range_bounds_sparse_and_per_step_rewards():
 
 def test_clip_targets_gives_each_critic_the_range_of_its_own_rewards():
     from amtc.experiment.builders import make_agents
-    from amtc.experiment.config import ConfigError, load_config
+    from amtc.runs.config import load_config
+    from amtc.runs.sections import ConfigError
 
     agents = make_agents(load_config("default"), torch.device("cpu"))
     assert agents["student"].hyperparameters.target_range == (0.0, 5.0)

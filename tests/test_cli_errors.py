@@ -10,7 +10,8 @@ import pytest
 
 import amtc.experiment.train as train_module
 from amtc.experiment.cli import INTERRUPTED, evaluate_main, train_main
-from amtc.experiment.config import ConfigError, load_config
+from amtc.runs.config import load_config
+from amtc.runs.sections import ConfigError
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -10,7 +10,7 @@ import pytest
 from study_runs import COMMIT, write_run_files, write_study_run
 
 import benchmarks.study.committed as committed_module
-from amtc.experiment.config import config_to_dict, load_config, read_config
+from amtc.runs.config import config_to_dict, load_config, read_config
 from benchmarks.study.committed import COMMAND_FILE, TRAINER_PATHS, Source, publish, read_source
 from benchmarks.study.conditions import study_condition
 from benchmarks.study.runs import COMMITTED, job_state

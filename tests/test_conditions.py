@@ -3,7 +3,8 @@ its overrides say, the sweep lists them, and runs them (or whole presets) on the
 
 import pytest
 
-from amtc.experiment.config import ConfigError, config_to_dict, load_config
+from amtc.runs.config import config_to_dict, load_config
+from amtc.runs.sections import ConfigError
 from benchmarks.study.conditions import (
     STUDY_CONDITIONS,
     base_conditions,

@@ -9,20 +9,16 @@ import warnings
 import pytest
 import torch
 
-from amtc.experiment.config import (
+from amtc.runs.config import (
     CONFIG_DIR,
-    CONFIG_VERSION,
-    Config,
-    ConfigError,
-    TD3Config,
     config_from_dict,
     config_to_dict,
-    key_descriptions,
     load_config,
     read_config,
     resolve_device,
     save_config,
 )
+from amtc.runs.sections import CONFIG_VERSION, Config, ConfigError, TD3Config, key_descriptions
 
 PRESETS = sorted(p.stem for p in CONFIG_DIR.glob("*.yaml"))
 PAPER_PRESETS = ["1-teacher", "2-teacher", "4-teacher", "no-curriculum", "no-bc", "random-teacher", "trace-bc"]

@@ -7,11 +7,11 @@ from tensordict import TensorDict
 from uniform_policy import uniform_curriculum_policy
 
 from amtc.experiment.builders import make_buffers, replay_bytes
-from amtc.experiment.config import load_config
 from amtc.learning.replay import buffer_state_dict, load_buffer_state_dict, make_buffer, pack_maps, unpack_maps
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
+from amtc.runs.config import load_config
 
 
 def collect_trials(curriculum="teachers", batches=4, **game):

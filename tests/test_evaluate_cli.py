@@ -21,9 +21,9 @@ from amtc.envs.rendering import OBSTACLE, to_pixels
 from amtc.experiment.builders import make_eval_sets
 from amtc.experiment.checkpoint import load_student
 from amtc.experiment.cli import evaluate_main, setup_logging
-from amtc.experiment.files import UserError
 from amtc.experiment.pretrained import export_student, pretrained
-from amtc.experiment.run_dir import RunDir
+from amtc.runs.files import UserError
+from amtc.runs.run_dir import RunDir
 
 pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
 

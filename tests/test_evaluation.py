@@ -16,7 +16,6 @@ from amtc.envs.layouts import Box
 from amtc.envs.reachability import free_cells, is_reachable
 from amtc.envs.rendering import CAR, GOAL_FILL
 from amtc.experiment.builders import make_eval_sets
-from amtc.experiment.config import load_config
 from amtc.experiment.evaluation import (
     HIT,
     MISS,
@@ -26,6 +25,7 @@ from amtc.experiment.evaluation import (
     make_eval_cases,
     save_attempts_gif,
 )
+from amtc.runs.config import load_config
 
 # The quadrant x > 1, y > 1 sealed off by two walls of boxes: a pocket the car cannot enter.
 SEALED = (Box(0.5, 5.5, 1.0, 11.0), Box(5.5, 0.5, 11.0, 1.0))

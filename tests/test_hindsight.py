@@ -11,12 +11,12 @@ from tensordict import TensorDict
 from amtc.envs import raster
 from amtc.envs.world import CarWorld
 from amtc.experiment.builders import make_buffers, make_network, make_relabeller
-from amtc.experiment.config import load_config
 from amtc.experiment.train import store
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.networks import LIGHT, car_window, make_actor
 from amtc.learning.replay import without_maps
 from amtc.learning.trials import Trial, TrialRecord
+from amtc.runs.config import load_config
 
 RADIUS = 1.0
 GOAL = (6.0, -4.0)
@@ -214,8 +214,8 @@ def test_map_view_and_crop_are_checked_and_a_crop_network_sees_only_the_window()
 
 @pytest.mark.slow
 def test_a_run_with_relabelling_drives_and_no_maps_resumes_exactly(tmp_path):
-    from amtc.experiment.run_dir import TIME_COLUMNS, metric_columns
     from amtc.experiment.train import train
+    from amtc.runs.run_dir import TIME_COLUMNS, metric_columns
 
     overrides = ["her.goals=2", "her.traces=true", "network.map_view=none", "log.progress_bar=false"]
     columns = [c for c in metric_columns(1) if c not in TIME_COLUMNS]

@@ -1,4 +1,4 @@
-"""The package's layers import only downwards: envs <- rollout <- learning <- experiment."""
+"""The package's layers import only downwards: envs <- rollout <- learning <- runs <- experiment."""
 
 import ast
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 import amtc
 
 PACKAGE = Path(amtc.__file__).parent
-LAYERS = ["envs", "rollout", "learning", "experiment"]
+LAYERS = ["envs", "rollout", "learning", "runs", "experiment"]
 
 
 def amtc_imports(path: Path) -> set[str]:

@@ -8,12 +8,13 @@ import torch
 
 from amtc.envs.rules import reached
 from amtc.experiment.builders import make_agents, make_buffers, make_n_step, make_relabeller
-from amtc.experiment.config import ConfigError, load_config
 from amtc.experiment.train import store
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import STEPS, NStep
 from amtc.learning.td3 import TD3Hyperparameters, make_agent
 from amtc.learning.trials import Trial, TrialRecord
+from amtc.runs.config import load_config
+from amtc.runs.sections import ConfigError
 from tests.test_agents import TINY, transitions
 from tests.test_hindsight import RADIUS, real_attempt
 

@@ -3,8 +3,8 @@ from their starts (the study's ``no-curriculum-near`` baseline)."""
 
 import csv
 
-from amtc.experiment.config import load_config
 from amtc.experiment.train import train
+from amtc.runs.config import load_config
 
 
 def test_a_no_curriculum_run_with_near_goals_trains_on_goals_that_far(tmp_path):

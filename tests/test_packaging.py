@@ -13,7 +13,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 SHOW_PRESETS = ("import sys; sys.path[:0] = sys.argv[1:]; "
-                "from amtc.experiment.config import CONFIG_DIR, load_config; "
+                "from amtc.runs.config import CONFIG_DIR, load_config; "
                 "load_config('default'); print(CONFIG_DIR)")
 """Run with ``python -S`` (no site processing, so no editable-install finder) and the folders to
 import from as arguments: prints where the presets were found."""
@@ -46,7 +46,7 @@ def test_the_wheel_ships_every_preset_and_every_layer(wheel):
     assert presets and presets <= names, sorted(presets - names)
     students = {f"amtc/students/{path.name}" for path in (REPO / "amtc" / "students").iterdir()}
     assert {"amtc/students/default.pt", "amtc/students/default.yaml"} <= students <= names, sorted(students - names)
-    for layer in ("envs", "rollout", "learning", "experiment"):
+    for layer in ("envs", "rollout", "learning", "runs", "experiment"):
         modules = {f"amtc/{layer}/{path.name}" for path in (REPO / "amtc" / layer).glob("*.py")}
         assert modules <= names, sorted(modules - names)
 
@@ -72,7 +72,7 @@ def test_presets_resolve_from_a_bare_checkout(tmp_path):
 
 
 def test_presets_resolve_in_this_install():
-    from amtc.experiment.config import CONFIG_DIR
+    from amtc.runs.config import CONFIG_DIR
 
     assert (CONFIG_DIR / "default.yaml").is_file()
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from amtc.experiment.config import load_config
+from amtc.runs.config import load_config
 from benchmarks.learning import peer_tuning
 from benchmarks.learning.peer_configs import BEST, GRIDS, PEERS, PeerConfig, peer
 from benchmarks.learning.peer_tuning import main as tuning_main

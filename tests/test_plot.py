@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from amtc.experiment.run_dir import metric_columns
+from amtc.runs.run_dir import metric_columns
 from benchmarks.study.intervals import interval
 from benchmarks.study.plot import FIGURES, by_condition, curve, find_runs, main, make_report
 

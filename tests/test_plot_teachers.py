@@ -2,8 +2,8 @@
 
 import pytest
 
-from amtc.experiment.config import load_config, save_config
-from amtc.experiment.run_dir import TRIAL_COLUMNS, TrialsWriter
+from amtc.runs.config import load_config, save_config
+from amtc.runs.run_dir import TRIAL_COLUMNS, TrialsWriter
 from benchmarks.study.plot_teachers import binned, main, read_trials
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

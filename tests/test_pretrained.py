@@ -11,8 +11,8 @@ import amtc
 from amtc import teacher_student_v0
 from amtc.experiment.builders import evaluate, make_eval_sets
 from amtc.experiment.cli import evaluate_main
-from amtc.experiment.files import UserError
 from amtc.experiment.pretrained import available, pretrained
+from amtc.runs.files import UserError
 
 SHIPPED = ("cpu-random", "default")
 

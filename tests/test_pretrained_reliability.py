@@ -13,10 +13,10 @@ from tensordict import TensorDict
 
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.experiment.cli import evaluate_main
-from amtc.experiment.config import load_config
-from amtc.experiment.files import UserError
 from amtc.experiment.pretrained import STUDENTS_DIR, available, export_student, main, pretrained
 from amtc.experiment.train import train
+from amtc.runs.config import load_config
+from amtc.runs.files import UserError
 
 COMMAND = "python -m amtc.train --config smoke"
 RULE = re.escape("[A-Za-z0-9][A-Za-z0-9_-]*")

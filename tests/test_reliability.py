@@ -9,12 +9,12 @@ from pathlib import Path
 import pytest
 import torch
 
-import amtc.experiment.files as files_module
 import amtc.experiment.train as train_module
+import amtc.runs.files as files_module
 from amtc.experiment.cli import train_main as main
-from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import RunDir
 from amtc.experiment.train import train
+from amtc.runs.config import load_config
+from amtc.runs.run_dir import RunDir
 
 
 @pytest.mark.parametrize("override, message", [

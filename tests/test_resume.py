@@ -18,10 +18,10 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from amtc.experiment.checkpoint import load_checkpoint
 from amtc.experiment.cli import train_main as main
-from amtc.experiment.config import load_config
-from amtc.experiment.files import atomic_torch_save_checksummed
-from amtc.experiment.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
 from amtc.experiment.train import train
+from amtc.runs.config import load_config
+from amtc.runs.files import atomic_torch_save_checksummed
+from amtc.runs.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, RunDir, metric_columns
 
 pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
 

@@ -13,10 +13,10 @@ import sys
 import pytest
 import torch
 
-import amtc.experiment.files as files_module
-import amtc.experiment.run_dir as run_dir_module
-from amtc.experiment.config import load_config
-from amtc.experiment.files import (
+import amtc.runs.files as files_module
+import amtc.runs.run_dir as run_dir_module
+from amtc.runs.config import load_config
+from amtc.runs.files import (
     ChecksumError,
     WriteError,
     atomic_torch_save,
@@ -24,7 +24,7 @@ from amtc.experiment.files import (
     atomic_write_bytes,
     verify_checksum,
 )
-from amtc.experiment.run_dir import (
+from amtc.runs.run_dir import (
     METRIC_COLUMNS,
     TEST_COLUMNS,
     TIME_COLUMNS,
@@ -267,7 +267,7 @@ def test_two_new_runs_at_once_cannot_both_create_the_folder(tmp_path):
 def test_the_lock_dies_with_its_process(tmp_path):
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time; from pathlib import Path; "
-         "from amtc.experiment.run_dir import RunLock; lock = RunLock(Path(sys.argv[1])); "
+         "from amtc.runs.run_dir import RunLock; lock = RunLock(Path(sys.argv[1])); "
          "print('locked', flush=True); time.sleep(60)", str(tmp_path)],
         stdout=subprocess.PIPE, text=True,
     )
@@ -410,7 +410,7 @@ def test_pruning_keeps_the_newest_checkpoints_by_episode_number(tmp_path):
 
 
 def test_a_finished_run_can_be_pruned_to_its_newest_checkpoint_without_opening_it(tmp_path):
-    from amtc.experiment.run_dir import prune_checkpoint_folder
+    from amtc.runs.run_dir import prune_checkpoint_folder
 
     run = RunDir.create(tmp_path / "run", _config())
     for episode in (100, 200, 300):

@@ -65,7 +65,7 @@ def test_misses_are_broken_down_by_where_the_goal_lay_and_how_the_attempt_ended(
 
 
 def test_the_spread_table_gives_each_teacher_and_the_pool_for_each_condition(tmp_path):
-    from amtc.experiment.config import load_config, save_config
+    from amtc.runs.config import load_config, save_config
 
     for condition, teachers in (("1x4", 1), ("4x1", 4)):
         run = tmp_path / condition / "seed0"

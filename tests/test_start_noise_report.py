@@ -4,8 +4,8 @@ import csv
 
 import pytest
 
-from amtc.experiment.config import load_config, save_config
-from amtc.experiment.run_dir import metric_columns
+from amtc.runs.config import load_config, save_config
+from amtc.runs.run_dir import metric_columns
 from benchmarks.learning import start_noise
 
 

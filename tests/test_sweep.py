@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 import benchmarks.study.sweep as sweep_module
-from amtc.experiment.config import load_config, save_config
-from amtc.experiment.files import write_error
-from amtc.experiment.run_dir import RunLock, metric_columns
+from amtc.runs.config import load_config, save_config
+from amtc.runs.files import write_error
+from amtc.runs.run_dir import RunLock, metric_columns
 from benchmarks.study.conditions import preset_conditions
 from benchmarks.study.runs import Job, RunReport, can_resume, run_state
 from benchmarks.study.sweep import (

@@ -18,7 +18,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from amtc.experiment.run_dir import LOCK_FILE, TIME_COLUMNS, metric_columns  # noqa: E402
+from amtc.runs.run_dir import LOCK_FILE, TIME_COLUMNS, metric_columns  # noqa: E402
 from benchmarks.study.conditions import preset_conditions  # noqa: E402
 from benchmarks.study.ray_backend import RayOptions, placement_warnings, run_sweep_ray  # noqa: E402
 from benchmarks.study.runs import run_state  # noqa: E402

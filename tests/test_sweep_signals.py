@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from amtc.experiment.run_dir import LOCK_FILE, RunLock
+from amtc.runs.run_dir import LOCK_FILE, RunLock
 
 REPO = Path(__file__).resolve().parent.parent
 SWEEP = ["--presets", "smoke", "--seeds", "0", "--env-steps", "5000", "--jobs", "1"]

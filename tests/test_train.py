@@ -8,9 +8,9 @@ import pytest
 import torch
 
 from amtc.experiment.cli import train_main as main
-from amtc.experiment.config import load_config
-from amtc.experiment.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, metric_columns
 from amtc.experiment.train import train
+from amtc.runs.config import load_config
+from amtc.runs.run_dir import HARD_COLUMNS, TEST_COLUMNS, TIME_COLUMNS, metric_columns
 
 REPO = Path(__file__).resolve().parent.parent
 DETERMINISTIC = [c for c in metric_columns(1) if c not in TIME_COLUMNS]
@@ -128,7 +128,7 @@ def test_random_teachers_never_learn_and_the_student_clones_their_traces(tmp_pat
 @pytest.mark.slow
 def test_the_student_can_take_more_gradient_steps_than_the_teachers(tmp_path):
     from amtc.experiment.checkpoint import load_checkpoint
-    from amtc.experiment.run_dir import RunDir
+    from amtc.runs.run_dir import RunDir
 
     config = load_config("smoke", ["td3.gradient_steps=2", "td3.student_gradient_steps=6", "episodes=3"])
     out, _ = train(config, tmp_path / "run")
@@ -158,7 +158,7 @@ def test_network_and_eval_options_reach_the_agents_and_the_held_out_goals():
 
 
 def test_help_lists_every_config_key(capsys):
-    from amtc.experiment.config import config_to_dict
+    from amtc.runs.config import config_to_dict
 
     with pytest.raises(SystemExit) as exit_info:
         main(["--help"])

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from amtc.experiment.run_dir import TrialsWriter
-from amtc.experiment.trial_log import TrialLog, trial_row
 from amtc.learning.trials import Trial, TrialRecord
+from amtc.runs.run_dir import TrialsWriter
+from amtc.runs.trial_log import TrialLog, trial_row
 
 
 def record(game, trial, ends, start=(0.0, 0.0, 0.0), goal=(2.0, 0.0), success=True):

@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from amtc.experiment.config import load_config
 from amtc.experiment.train import update
 from amtc.learning.replay import BatchSampler
+from amtc.runs.config import load_config
 from benchmarks.speed.update_speed import MinimalTD3, fill_buffers
 
 SMALL = ("td3.batch_size=32", "game.teacher_steps=12", "game.student_steps=16", "collector.num_envs=4")

@@ -56,8 +56,8 @@ def test_the_student_clones_its_teachers_in_the_documented_world(example, tmp_pa
     trained past the first updates with each BC target."""
     import csv
 
-    from amtc.experiment.config import load_config
     from amtc.experiment.train import train
+    from amtc.runs.config import load_config
 
     config = load_config("smoke", ["game.world=floor", "game.success_radius=0.3", "network.car_frame=false",
                                    "eval.racetrack_goals=0", "eval.test_racetrack_goals=0", "eval.hard_goals=0",
@@ -70,8 +70,8 @@ def test_the_student_clones_its_teachers_in_the_documented_world(example, tmp_pa
 
 
 def test_a_run_trains_in_the_documented_world(example, tmp_path):
-    from amtc.experiment.config import load_config
     from amtc.experiment.train import train
+    from amtc.runs.config import load_config
 
     config = load_config("smoke", ["game.world=floor", "game.success_radius=0.3", "network.car_frame=false",
                                    "eval.racetrack_goals=0", "eval.test_racetrack_goals=0", "eval.hard_goals=0",

@@ -14,7 +14,8 @@ import pytest
 import amtc.experiment.train as train_module
 from amtc.envs import worlds
 from amtc.experiment.cli import train_main
-from amtc.experiment.config import ConfigError, load_config, read_config
+from amtc.runs.config import load_config, read_config
+from amtc.runs.sections import ConfigError
 
 pytestmark = pytest.mark.slow  # subprocesses and whole runs: not in the quick lane (-m "not slow")
 

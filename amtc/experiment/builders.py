@@ -15,7 +15,6 @@ import torch
 from amtc.envs.layouts import RandomLayout
 from amtc.envs.rules import has_teachers, teachers_learn
 from amtc.envs.worlds import WorldSpec, world_spec
-from amtc.experiment.config import Config, ConfigError, NetworkSection
 from amtc.experiment.evaluation import EvalEnvPool, EvalResult, evaluate_student, make_eval_cases
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import NStep
@@ -25,6 +24,7 @@ from amtc.learning.td3 import TD3Agent, TD3Hyperparameters, make_agent
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import UniformPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group, view_shapes
+from amtc.runs.sections import Config, ConfigError, NetworkSection
 
 
 def run_world(config: Config) -> WorldSpec:

@@ -20,16 +20,17 @@ from typing import Any
 
 import torch
 
-from amtc.experiment.config import Config, ConfigError, config_from_dict, config_to_dict
-from amtc.experiment.files import UserError, atomic_torch_save_checksummed, checksum_path, verify_checksum
-from amtc.experiment.run_dir import RunDir, prune_checkpoint_folder
 from amtc.experiment.train_state import TrainState
-from amtc.experiment.trial_log import TrialLog
 from amtc.learning.replay import buffer_state_dict
 from amtc.learning.td3 import TD3Agent
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.policy import CurriculumPolicy
+from amtc.runs.config import config_from_dict, config_to_dict
+from amtc.runs.files import UserError, atomic_torch_save_checksummed, checksum_path, verify_checksum
+from amtc.runs.run_dir import RunDir, prune_checkpoint_folder
+from amtc.runs.sections import Config, ConfigError
+from amtc.runs.trial_log import TrialLog
 
 logger = logging.getLogger(__name__)
 

@@ -27,16 +27,10 @@ from pathlib import Path
 from tqdm import tqdm
 
 from amtc.envs.worlds import ENTRY_POINT_GROUP, MissingExtraError, WorldImportError, import_world_module, world_names
-from amtc.experiment.config import (
-    ConfigError,
-    config_to_dict,
-    key_descriptions,
-    load_config,
-    preset_names,
-    resolve_device,
-)
-from amtc.experiment.files import UserError
-from amtc.experiment.run_dir import CHECKPOINT_DIR, TENSORBOARD_DIR, RunDir
+from amtc.runs.config import config_to_dict, load_config, preset_names, resolve_device
+from amtc.runs.files import UserError
+from amtc.runs.run_dir import CHECKPOINT_DIR, TENSORBOARD_DIR, RunDir
+from amtc.runs.sections import ConfigError, key_descriptions
 
 logger = logging.getLogger("amtc")
 

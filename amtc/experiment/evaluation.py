@@ -45,7 +45,7 @@ from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import CAPTION_TEXT, draw_caption
 from amtc.envs.world import resolve_layout
 from amtc.envs.worlds import make_world, world_spec
-from amtc.experiment.files import UserError, atomic_write_bytes
+from amtc.runs.files import UserError, atomic_write_bytes
 
 logger = logging.getLogger(__name__)
 

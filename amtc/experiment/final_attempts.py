@@ -31,7 +31,7 @@ from pathlib import Path
 
 from amtc.envs.layouts import crosses
 from amtc.experiment.evaluation import EvalCase, EvalResult
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.files import atomic_write_bytes
 
 COLUMNS = ("set", "case", "start_x", "start_y", "start_yaw", "goal_x", "goal_y", "goal_distance", "goal_bearing",
            "goal_blocked", "success", "steps", "final_distance", "collided")

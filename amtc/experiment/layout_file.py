@@ -15,8 +15,9 @@ import math
 from pathlib import Path
 
 from amtc.envs.layouts import ARENA_HALF, Box, Layout
-from amtc.experiment.config import ConfigError, parse_yaml
-from amtc.experiment.files import UserError
+from amtc.runs.config import parse_yaml
+from amtc.runs.files import UserError
+from amtc.runs.sections import ConfigError
 
 BOX_KEYS = ("x", "y", "size_x", "size_y")
 

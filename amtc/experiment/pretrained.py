@@ -45,8 +45,9 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from amtc.envs.worlds import MAP_PIXELS
-from amtc.experiment.config import Config, ConfigError, config_from_dict, config_to_dict
-from amtc.experiment.files import UserError, atomic_write_bytes, write_error
+from amtc.runs.config import config_from_dict, config_to_dict
+from amtc.runs.files import UserError, atomic_write_bytes, write_error
+from amtc.runs.sections import Config, ConfigError
 
 logger = logging.getLogger(__name__)
 
@@ -228,8 +229,8 @@ def export_student(run_dir: str | Path, name: str, *, commit: str, command: str,
     """
     from amtc.experiment.builders import evaluate, make_eval_sets
     from amtc.experiment.checkpoint import load_student
-    from amtc.experiment.run_dir import RunDir
     from amtc.experiment.train_state import end_reached
+    from amtc.runs.run_dir import RunDir
 
     folder = Path(folder)
     check_name(name, folder)

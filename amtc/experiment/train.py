@@ -13,7 +13,7 @@ The algorithm (``docs/method.md``), as the loop below runs it:
    BC term (``bc.target``: ``policy`` or ``trace``, weight ``bc.weight``).
 4. Every ``eval.every_episodes`` episodes the student is evaluated without noise on the held-out
    goals and the test goals; one row goes to ``metrics.csv`` and TensorBoard. Every trial of
-   every finished episode goes to ``trials.csv`` (:mod:`amtc.experiment.trial_log`).
+   every finished episode goes to ``trials.csv`` (:mod:`amtc.runs.trial_log`).
 """
 
 from __future__ import annotations
@@ -59,11 +59,8 @@ from amtc.experiment.checkpoint import (
     save_checkpoint,
     set_aside,
 )
-from amtc.experiment.config import Config, ConfigError, resolve_device, save_config, with_world_import
 from amtc.experiment.final_attempts import write_final_attempts
-from amtc.experiment.run_dir import HARD_COLUMNS, RunDir
 from amtc.experiment.train_state import TrainState, end_reached
-from amtc.experiment.trial_log import TrialLog
 from amtc.learning.hindsight import HindsightRelabeller
 from amtc.learning.n_step import NStep
 from amtc.learning.replay import BatchSampler, load_buffer_state_dict, without_maps
@@ -72,6 +69,10 @@ from amtc.learning.trials import Trial, TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from amtc.runs.config import resolve_device, save_config, with_world_import
+from amtc.runs.run_dir import HARD_COLUMNS, RunDir
+from amtc.runs.sections import Config, ConfigError
+from amtc.runs.trial_log import TrialLog
 
 logger = logging.getLogger("amtc.train")
 

@@ -19,11 +19,11 @@ import numpy as np
 import torch
 
 from amtc.experiment.builders import make_agents, make_env, make_policies
-from amtc.experiment.config import load_config
 from amtc.experiment.train import TURNS_PER_BATCH
 from amtc.learning.trials import TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
+from amtc.runs.config import load_config
 
 SETTINGS = {
     "i.i.d. Gaussian, std 0.1 (paper)": ["td3.exploration_sigma=0.1", "td3.exploration_correlation=0"],

@@ -60,8 +60,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from amtc.experiment.config import ConfigError, load_config
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.config import load_config
+from amtc.runs.files import atomic_write_bytes
+from amtc.runs.sections import ConfigError
 from benchmarks.learning.peer_configs import BEST, label, peer
 from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_sigterm, run_learners
 

@@ -35,7 +35,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from statistics import mean
 
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.files import atomic_write_bytes
 from benchmarks.learning.peer_configs import GRIDS, LABELS, peer
 from benchmarks.learning.processes import Learner, LearnerFailed, interrupt_on_sigterm, run_learners
 

@@ -28,8 +28,8 @@ import numpy as np
 from amtc.envs.car import ACTION_HIGH
 from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.experiment.builders import make_eval_sets
-from amtc.experiment.config import load_config
 from amtc.experiment.evaluation import EvalCase
+from amtc.runs.config import load_config
 from benchmarks.learning.reference_policies import preset_arguments
 
 TURN_THROTTLES = (0.3, 0.5, 0.7, 1.0)

@@ -31,8 +31,8 @@ from tensordict import TensorDictBase
 
 from amtc.envs.car import ACTION_HIGH
 from amtc.experiment.builders import evaluate, make_eval_sets
-from amtc.experiment.config import load_config
 from amtc.learning.networks import car_frame_features
+from amtc.runs.config import load_config
 
 STEER_GAIN = 2.0
 """Steering angle (rad) per radian of goal bearing."""

@@ -41,8 +41,9 @@ from tensordict import TensorDictBase
 
 from amtc.envs.goal_reaching import GOAL_DICT, GoalReachingEnv
 from amtc.experiment.builders import evaluate, make_eval_sets
-from amtc.experiment.config import Config, ConfigError, config_from_dict, config_to_dict, load_config
 from amtc.experiment.evaluation import EvalCase, make_eval_cases
+from amtc.runs.config import config_from_dict, config_to_dict, load_config
+from amtc.runs.sections import Config, ConfigError
 from benchmarks.learning.peer_configs import BEST, PeerConfig, peer
 
 logger = logging.getLogger(__name__)

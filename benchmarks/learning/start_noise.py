@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.files import atomic_write_bytes
 from benchmarks.study.conditions import study_condition, varied
 from benchmarks.study.runs import REPO
 from benchmarks.study.study_folder import COLUMNS, StudyRun, read_study

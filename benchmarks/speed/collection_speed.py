@@ -35,10 +35,10 @@ from torchrl.envs.utils import RandomPolicy
 
 from amtc import teacher_student_v0
 from amtc.experiment.builders import game_kwargs, make_agents, make_policies
-from amtc.experiment.config import load_config
 from amtc.rollout.batch_env import TeacherStudentBatchEnv
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
+from amtc.runs.config import load_config
 
 
 def _game(turns: int, seed: int, maps: bool = True) -> float:

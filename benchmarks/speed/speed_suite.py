@@ -25,7 +25,7 @@ from pathlib import Path
 
 import torch
 
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.files import atomic_write_bytes
 from benchmarks.speed import collection_speed, game_speed, update_speed, world_speed
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "results" / "speed" / "speed.md"

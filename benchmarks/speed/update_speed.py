@@ -51,7 +51,6 @@ from amtc.experiment.builders import (
     make_relabeller,
     reads_maps,
 )
-from amtc.experiment.config import Config, load_config, preset_names
 from amtc.experiment.train import TURNS_PER_BATCH, store, update
 from amtc.learning.replay import MAP_KEYS, BatchSampler, packs_maps, unpack_maps
 from amtc.learning.td3 import TD3Agent
@@ -59,6 +58,8 @@ from amtc.learning.trials import TrialAssembler
 from amtc.rollout.collector import make_collector
 from amtc.rollout.policy import CurriculumPolicy
 from amtc.rollout.rows import STUDENT_GROUP, teacher_group
+from amtc.runs.config import load_config, preset_names
+from amtc.runs.sections import Config
 from tests.td3_oracle import torchrl_update
 
 PRESETS = ("default", "cpu-random")

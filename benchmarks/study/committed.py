@@ -23,8 +23,8 @@ import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
-from amtc.experiment.files import atomic_write_bytes, write_error
-from amtc.experiment.run_dir import CONFIG_FILE, FINAL_ATTEMPTS_FILE, METRICS_FILE, TRIALS_FILE
+from amtc.runs.files import atomic_write_bytes, write_error
+from amtc.runs.run_dir import CONFIG_FILE, FINAL_ATTEMPTS_FILE, METRICS_FILE, TRIALS_FILE
 from benchmarks.study.runs import REPO, Job
 
 COMMAND_FILE = "command.txt"

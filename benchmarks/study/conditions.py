@@ -24,7 +24,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from amtc.experiment.config import Config, load_config
+from amtc.runs.config import load_config
+from amtc.runs.sections import Config
 
 DEFAULT_BASE = "default"
 """The base preset of the study: the default run, in the empty arena."""

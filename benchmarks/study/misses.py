@@ -26,8 +26,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from amtc.experiment.builders import EVAL_SET_TITLES
-from amtc.experiment.files import atomic_write_bytes
-from amtc.experiment.run_dir import FINAL_ATTEMPTS_FILE
+from amtc.runs.files import atomic_write_bytes
+from amtc.runs.run_dir import FINAL_ATTEMPTS_FILE
 from benchmarks.study.conditions import DEFAULT_BASE, base_conditions, study_results
 from benchmarks.study.runs import REPO
 

@@ -40,7 +40,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from amtc.experiment.run_dir import METRICS_FILE, atomic_write_bytes
+from amtc.runs.run_dir import METRICS_FILE, atomic_write_bytes
 from benchmarks.study.conditions import PAPER_PRESETS, STUDY_CONDITIONS
 from benchmarks.study.figures import draw_bands, print_written
 from benchmarks.study.intervals import CONFIDENCE, RESAMPLES, Estimate, band, interval

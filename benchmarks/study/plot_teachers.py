@@ -3,7 +3,7 @@ student fares on them.
 
     python -m benchmarks.study.plot_teachers RUN_DIR [--out FILE] [--bin EPISODES]
 
-Reads ``RUN_DIR/trials.csv`` (one row per trial, :mod:`amtc.experiment.trial_log`) and
+Reads ``RUN_DIR/trials.csv`` (one row per trial, :mod:`amtc.runs.trial_log`) and
 ``RUN_DIR/config.yaml``, and writes two figures:
 
 - ``FILE`` (default ``RUN_DIR/teacher_goals.png``): one panel per teacher, each of its goals at
@@ -39,8 +39,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from amtc.envs.rules import NO_CURRICULUM, RANDOM_TEACHERS
-from amtc.experiment.config import Config, read_config
-from amtc.experiment.run_dir import CONFIG_FILE
+from amtc.runs.config import read_config
+from amtc.runs.run_dir import CONFIG_FILE
+from amtc.runs.sections import Config
 from benchmarks.study.figures import print_written
 from benchmarks.study.spread import WINDOW, window_curve
 from benchmarks.study.trials_file import read_trials

@@ -36,7 +36,7 @@ import ray.cloudpickle
 from ray.exceptions import RayError
 
 import benchmarks.study.sweep_errors
-from amtc.experiment.run_dir import CHECKPOINT_DIR, checkpoint_files
+from amtc.runs.run_dir import CHECKPOINT_DIR, checkpoint_files
 from benchmarks.study.runs import REPO, Job, RunReport, can_resume, pending_runs, short_of_budget
 from benchmarks.study.sweep_errors import SweepError, parent_death_signal, trainer_environment, trainer_failure
 

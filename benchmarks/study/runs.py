@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from amtc.experiment.config import Config, config_to_dict, load_config, read_config
-from amtc.experiment.run_dir import (
+from amtc.runs.config import config_to_dict, load_config, read_config
+from amtc.runs.run_dir import (
     CHECKPOINT_DIR,
     CONFIG_FILE,
     LOCK_FILE,
@@ -26,6 +26,7 @@ from amtc.experiment.run_dir import (
     checkpoint_files,
     prune_checkpoint_folder,
 )
+from amtc.runs.sections import Config
 from benchmarks.study.stats import read_metrics
 from benchmarks.study.sweep_errors import SweepError
 

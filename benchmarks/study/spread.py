@@ -33,7 +33,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from amtc.experiment.files import atomic_write_bytes
+from amtc.runs.files import atomic_write_bytes
 from benchmarks.study.conditions import DEFAULT_BASE, base_conditions, study_results
 from benchmarks.study.figures import print_written
 from benchmarks.study.runs import REPO
@@ -92,7 +92,7 @@ def _fmt(value: float, digits: int = 2) -> str:
 
 
 def write_spread(folder: Path, conditions: Sequence[str], out: Path) -> list[Path]:
-    from amtc.experiment.config import read_config
+    from amtc.runs.config import read_config
 
     lines = ["# How widely the teachers spread their goals", "",
              f"Entropy (bits) of the goals' {CELL:g} m cells relative to the start pose, over each teacher's last "

@@ -19,8 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from amtc.envs.rules import has_teachers
-from amtc.experiment.config import Config, read_config
-from amtc.experiment.run_dir import CONFIG_FILE, METRICS_FILE
+from amtc.runs.config import read_config
+from amtc.runs.run_dir import CONFIG_FILE, METRICS_FILE
+from amtc.runs.sections import Config
 from benchmarks.study.committed import Source, read_source
 from benchmarks.study.runs import reached_end
 from benchmarks.study.stats import read_metrics
@@ -44,7 +45,7 @@ class Columns:
 
 
 COLUMNS = Columns()
-"""The trainer's names (``amtc.experiment.run_dir.METRIC_COLUMNS``)."""
+"""The trainer's names (``amtc.runs.run_dir.METRIC_COLUMNS``)."""
 
 
 @dataclass(frozen=True)

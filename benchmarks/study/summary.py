@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from amtc.envs.rules import has_teachers
-from amtc.experiment.files import UserError, atomic_write_bytes
+from amtc.runs.files import UserError, atomic_write_bytes
 from benchmarks.study.claims import (
     BESIDE,
     REWARD,

@@ -73,8 +73,8 @@ from pathlib import Path
 
 import torch
 
-from amtc.experiment.files import UserError, atomic_write_bytes, write_error
-from amtc.experiment.run_dir import METRICS_FILE, RunLock, RunLockedError
+from amtc.runs.files import UserError, atomic_write_bytes, write_error
+from amtc.runs.run_dir import METRICS_FILE, RunLock, RunLockedError
 from benchmarks.study.committed import Source, git_source, publish
 from benchmarks.study.conditions import (
     DEFAULT_BASE,

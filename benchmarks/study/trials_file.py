@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amtc.experiment.run_dir import TRIALS_FILE
+from amtc.runs.run_dir import TRIALS_FILE
 
 
 def read_trials(run_dir: str | Path) -> dict[str, np.ndarray]:

@@ -12,7 +12,7 @@ held here and saved in every checkpoint, so the rows after a checkpoint's episod
 ones written after it: a resumed run drops them (``truncate_after``), as it drops the metrics
 rows, and writes them again. A run that ends leaves its unfinished episodes out.
 
-Columns (:data:`amtc.experiment.run_dir.TRIAL_COLUMNS`):
+Columns (:data:`amtc.runs.run_dir.TRIAL_COLUMNS`):
 
 - ``episode``; ``env_steps``: the run's env steps (teachers' and student's) at the end of the
   batch in which the episode ended;
@@ -36,7 +36,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from amtc.experiment.run_dir import LATER_TRIAL_COLUMNS, TrialsWriter
+from amtc.runs.run_dir import LATER_TRIAL_COLUMNS, TrialsWriter
+
 from amtc.learning.trials import Trial, TrialRecord
 
 DECIMALS = 4

@@ -29,8 +29,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from amtc.experiment.config import Config, ConfigError, read_config, save_config
-from amtc.experiment.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, checksum_path, write_error
+from amtc.runs.config import read_config, save_config
+
+from amtc.runs.sections import Config, ConfigError
+from amtc.runs.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, checksum_path, write_error
 
 logger = logging.getLogger(__name__)
 
@@ -112,7 +114,7 @@ TRIAL_COLUMNS: tuple[str, ...] = (
     "teacher_reward",
     "goal_blocked",
 )
-"""Columns of ``trials.csv``, one row per trial (:mod:`amtc.experiment.trial_log` says what each holds)."""
+"""Columns of ``trials.csv``, one row per trial (:mod:`amtc.runs.trial_log` says what each holds)."""
 
 LATER_TRIAL_COLUMNS = ("goal_blocked",)
 """Trial columns added after the first runs: an older ``trials.csv`` is widened, as the metrics are."""
@@ -333,7 +335,7 @@ class MetricsWriter(EpisodeTable):
 
 
 class TrialsWriter(EpisodeTable):
-    """``trials.csv``: one row per trial, written episode by episode (:mod:`amtc.experiment.trial_log`)."""
+    """``trials.csv``: one row per trial, written episode by episode (:mod:`amtc.runs.trial_log`)."""
 
     MOVE_AWAY = "move it away: a resumed run starts a new one"
 
