@@ -30,9 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from amtc.runs.config import read_config, save_config
-
-from amtc.runs.sections import Config, ConfigError
 from amtc.runs.files import CHECKSUM_SUFFIX, UserError, atomic_write_bytes, checksum_path, write_error
+from amtc.runs.sections import Config, ConfigError
 
 logger = logging.getLogger(__name__)
 

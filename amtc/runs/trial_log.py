@@ -36,9 +36,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from amtc.runs.run_dir import LATER_TRIAL_COLUMNS, TrialsWriter
-
 from amtc.learning.trials import Trial, TrialRecord
+from amtc.runs.run_dir import LATER_TRIAL_COLUMNS, TrialsWriter
 
 DECIMALS = 4
 """Decimals (of a metre) kept of each position and distance."""
