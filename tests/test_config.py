@@ -392,3 +392,27 @@ def test_clipped_targets_without_discount_need_a_zero_failure_reward():
         load_config("default", ["td3.gamma=1", "game.student_failure_reward=-1"])
     assert load_config("default", ["td3.gamma=1"]).td3.clip_targets
     assert load_config("default", ["td3.gamma=1", "game.student_failure_reward=-1", "td3.clip_targets=false"])
+
+
+def test_the_games_and_the_config_take_their_reward_and_radius_defaults_from_the_rules():
+    """One place for the paper's sparse rewards and the success radius (amtc.envs.rules): the AEC
+    game's, the student-alone env's and a run's game section's defaults are those constants."""
+    import inspect
+
+    from amtc.envs import rules
+    from amtc.envs.goal_reaching import GoalReachingEnv
+    from amtc.envs.teacher_student_v0 import raw_env
+    from amtc.runs.sections import GameConfig
+
+    expected = {"success_radius": rules.SUCCESS_RADIUS, "student_success_reward": rules.STUDENT_SUCCESS_REWARD,
+                "student_failure_reward": rules.STUDENT_FAILURE_REWARD,
+                "teacher_success_reward": rules.TEACHER_SUCCESS_REWARD,
+                "teacher_failure_reward": rules.TEACHER_FAILURE_REWARD}
+    game = inspect.signature(raw_env.__init__).parameters
+    alone = inspect.signature(GoalReachingEnv.__init__).parameters
+    assert {key: game[key].default for key in expected} == expected
+    assert {key: getattr(GameConfig(), key) for key in expected} == expected
+    assert (alone["success_radius"].default, alone["success_reward"].default, alone["failure_reward"].default) == (
+        rules.SUCCESS_RADIUS, rules.STUDENT_SUCCESS_REWARD, rules.STUDENT_FAILURE_REWARD)
+    assert expected == {"success_radius": 1.0, "student_success_reward": 5.0, "student_failure_reward": 0.0,
+                        "teacher_success_reward": -5.0, "teacher_failure_reward": 5.0}, "the paper's values"

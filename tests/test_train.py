@@ -48,6 +48,7 @@ def test_smoke_preset_trains_end_to_end_through_the_cli(smoke_run):
     assert list((smoke_run / "tensorboard").rglob("events.*"))
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_same_seed_same_metrics(smoke_run, tmp_path, caplog):
     with caplog.at_level("INFO", logger="amtc.train"):
         again, finished = train(load_config("smoke"), tmp_path / "again")
@@ -59,6 +60,7 @@ def test_same_seed_same_metrics(smoke_run, tmp_path, caplog):
     assert len(split) == 1 and all(f"{phase} " in split[0] for phase in ("collect", "store", "update", "eval"))
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_rows_record_where_the_time_went(smoke_run):
     rows = read_rows(smoke_run)
     phases = [column for column in TIME_COLUMNS if column != "wall_time"]
@@ -72,6 +74,7 @@ def test_rows_record_where_the_time_went(smoke_run):
     assert float(rows[-1]["eval_time"]) > 0
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_existing_run_is_not_overwritten(smoke_run, capsys):
     before = (smoke_run / "metrics.csv").read_bytes()
     assert main(["--config", "smoke", "--out", str(smoke_run)]) == 2
@@ -85,6 +88,7 @@ def test_bad_override_is_an_error_naming_the_key(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_evaluate_cli_reports_the_last_checkpoint(smoke_run, capsys):
     from amtc.experiment.cli import evaluate_main
 
@@ -186,6 +190,7 @@ def read_trials(path):
         return list(csv.DictReader(file))
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_the_test_sets_are_written_in_columns_of_their_own(smoke_run):
     """Every row has the test figures, and they are of other goals than the held-out ones."""
     rows = read_rows(smoke_run)
@@ -195,6 +200,7 @@ def test_the_test_sets_are_written_in_columns_of_their_own(smoke_run):
     assert any(row["test_racetrack_final_distance"] != row["racetrack_final_distance"] for row in rows)
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_the_test_sets_change_no_training_number(smoke_run, tmp_path):
     """Without the test sets a run writes the same rows (but for the test columns, left empty)
     and the same trials: evaluating them draws nothing that training draws."""
@@ -209,6 +215,7 @@ def test_the_test_sets_change_no_training_number(smoke_run, tmp_path):
     assert read_trials(out) == [row for row in read_trials(smoke_run) if int(row["episode"]) <= last]
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_trials_csv_has_every_trial_of_every_finished_episode(smoke_run):
     config = load_config("smoke")
     game = config.game
@@ -231,6 +238,7 @@ def test_trials_csv_has_every_trial_of_every_finished_episode(smoke_run):
     assert {t["success"] for t in trials} == {"0", "1"}, "the smoke run has hits and misses"
 
 
+@pytest.mark.slow  # the smoke run through the command line, a subprocess
 def test_the_run_ends_with_the_harder_set_and_every_attempt_of_its_last_evaluation(smoke_run):
     """The harder set is evaluated once, in the last row; ``final_attempts.csv`` holds every attempt
     of that evaluation, and its rows give the row's success rates."""

@@ -103,7 +103,7 @@ from gymnasium import spaces
 
 from amtc.envs.observations import CAR_SPEC
 from amtc.envs.rendering import FrameWindow
-from amtc.envs.rules import distance_to_goal, reached
+from amtc.envs.rules import STUDENT_FAILURE_REWARD, STUDENT_SUCCESS_REWARD, SUCCESS_RADIUS, distance_to_goal, reached
 from amtc.envs.world import check_seed
 from amtc.envs.worlds import WorldSpec, check_reset_options, check_world_name, make_world
 
@@ -144,9 +144,9 @@ class GoalReachingEnv(gym.Env):
         self,
         layout: Any = None,
         max_steps: int = 375,
-        success_radius: float = 1.0,
-        success_reward: float = 5.0,
-        failure_reward: float = 0.0,
+        success_radius: float = SUCCESS_RADIUS,
+        success_reward: float = STUDENT_SUCCESS_REWARD,
+        failure_reward: float = STUDENT_FAILURE_REWARD,
         goal_margin: float | None = None,
         spawn_margin: float | None = None,
         render_mode: str | None = None,

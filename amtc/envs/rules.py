@@ -31,6 +31,18 @@ NO_CURRICULUM = "none"
 
 CURRICULA = (TEACHERS, NO_CURRICULUM, RANDOM_TEACHERS)
 
+SUCCESS_RADIUS = 1.0
+"""The default success radius (m): the game's, the student alone's and a run's ``game.success_radius``."""
+STUDENT_SUCCESS_REWARD = 5.0
+"""The paper's sparse rewards, the defaults of the game, the student alone and a run's ``game`` section:
+the student's on reaching the goal, ..."""
+STUDENT_FAILURE_REWARD = 0.0
+"""... the student's on every other step, ..."""
+TEACHER_SUCCESS_REWARD = -5.0
+"""... the teacher's when the student reaches its goal (adversarial), ..."""
+TEACHER_FAILURE_REWARD = 5.0
+"""... and the teacher's when the student misses it."""
+
 
 def distance_to_goal(position: Sequence[float], goal: Sequence[float]) -> float:
     """Straight-line distance (m) from ``position`` (x, y, ...) to ``goal`` (x, y)."""

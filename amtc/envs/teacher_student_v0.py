@@ -216,7 +216,16 @@ from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
 from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, FrameWindow
-from amtc.envs.rules import STUDENT_PHASE, TEACHER_PHASE, reached
+from amtc.envs.rules import (
+    STUDENT_FAILURE_REWARD,
+    STUDENT_PHASE,
+    STUDENT_SUCCESS_REWARD,
+    SUCCESS_RADIUS,
+    TEACHER_FAILURE_REWARD,
+    TEACHER_PHASE,
+    TEACHER_SUCCESS_REWARD,
+    reached,
+)
 from amtc.envs.shared_observations import PER_AGENT, SHARED_FLAT, SharedObservations, check_observation_format
 from amtc.envs.world import resolve_layout
 from amtc.envs.worlds import check_world_name, make_world, world_spec
@@ -293,11 +302,11 @@ class raw_env(AECEnv):
         goals_per_teacher: int = 4,
         teacher_steps: int = 250,
         student_steps: int = 375,
-        success_radius: float = 1.0,
-        student_success_reward: float = 5.0,
-        student_failure_reward: float = 0.0,
-        teacher_success_reward: float = -5.0,
-        teacher_failure_reward: float = 5.0,
+        success_radius: float = SUCCESS_RADIUS,
+        student_success_reward: float = STUDENT_SUCCESS_REWARD,
+        student_failure_reward: float = STUDENT_FAILURE_REWARD,
+        teacher_success_reward: float = TEACHER_SUCCESS_REWARD,
+        teacher_failure_reward: float = TEACHER_FAILURE_REWARD,
         layout: Any = None,
         goal_offset: tuple[float, float] | None = None,
         render_mode: str | None = None,

@@ -43,6 +43,7 @@ from amtc.envs.goal_reaching import GoalReachingEnv
 from amtc.envs.layouts import ARENA_HALF, Layout, RandomLayout
 from amtc.envs.reachability import draw_reachable_goal
 from amtc.envs.rendering import CAPTION_TEXT, draw_caption
+from amtc.envs.rules import SUCCESS_RADIUS
 from amtc.envs.world import resolve_layout
 from amtc.envs.worlds import make_world, world_spec
 from amtc.runs.files import UserError, atomic_write_bytes
@@ -136,7 +137,7 @@ def make_eval_cases(
     n_boxes: int = 5,
     box_gap: float = 1.5,
     margin: float = 1.0,
-    success_radius: float = 1.0,
+    success_radius: float = SUCCESS_RADIUS,
     min_distance: float = 2.0,
     max_distance: float | None = None,
     max_tries: int = 1000,
@@ -387,7 +388,7 @@ def evaluate_student(
     cases: Sequence[EvalCase],
     *,
     max_steps: int = 375,
-    success_radius: float = 1.0,
+    success_radius: float = SUCCESS_RADIUS,
     num_envs: int = 8,
     device: str | torch.device = "cpu",
     pool: EvalEnvPool | None = None,
@@ -460,7 +461,7 @@ def save_attempts_gif(
     path: str | Path,
     *,
     max_steps: int = 375,
-    success_radius: float = 1.0,
+    success_radius: float = SUCCESS_RADIUS,
     device: str | torch.device = "cpu",
     every: int = 2,
     world: str = "car",

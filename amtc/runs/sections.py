@@ -25,7 +25,17 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from amtc.envs.mazes import MAZES
-from amtc.envs.rules import CURRICULA, NO_CURRICULUM, RANDOM_TEACHERS, return_range
+from amtc.envs.rules import (
+    CURRICULA,
+    NO_CURRICULUM,
+    RANDOM_TEACHERS,
+    STUDENT_FAILURE_REWARD,
+    STUDENT_SUCCESS_REWARD,
+    SUCCESS_RADIUS,
+    TEACHER_FAILURE_REWARD,
+    TEACHER_SUCCESS_REWARD,
+    return_range,
+)
 from amtc.envs.worlds import has_heading, unknown_world_error, world_names
 
 if TYPE_CHECKING:
@@ -135,15 +145,15 @@ class GameConfig(_Section):
     """Steps a teacher drives to set its goal."""
     student_steps: int = 375
     """The most steps the student gets to reach a goal."""
-    success_radius: float = 1.0
+    success_radius: float = SUCCESS_RADIUS
     """Distance to the goal (m) that counts as reaching it."""
-    student_success_reward: float = 5.0
+    student_success_reward: float = STUDENT_SUCCESS_REWARD
     """The student's reward when it reaches the goal."""
-    student_failure_reward: float = 0.0
+    student_failure_reward: float = STUDENT_FAILURE_REWARD
     """The student's reward when it misses."""
-    teacher_success_reward: float = -5.0
+    teacher_success_reward: float = TEACHER_SUCCESS_REWARD
     """The goal-setting teacher's reward when the student reaches its goal."""
-    teacher_failure_reward: float = 5.0
+    teacher_failure_reward: float = TEACHER_FAILURE_REWARD
     """The goal-setting teacher's reward when the student misses."""
     layout: str = "random"
     """Training obstacles: random (new boxes every trial), empty or racetrack (the held-out layout)."""
