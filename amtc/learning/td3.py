@@ -17,7 +17,7 @@ with ``state_dict()`` for an exact resume.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -216,12 +216,22 @@ class TD3Agent:
         of an agent whose BC target is "trace"; other agents must not be given one.
         """
         self.check_bc_batch(bc_batch)
-        actor_step = self.next_update_trains_actor
         batch = _on(batch, self.device)
-        self.num_updates += 1
+        bound = self.bound_losses
+        prepared = bound.prepare(batch)
+        return self.gradient_step(batch, bc_batch, critic_loss=lambda: bound.value_loss(batch, prepared),
+                                  actor_loss=lambda: bound.actor_loss(prepared), bc_loss=bound.bc)
 
-        prepared = self.bound_losses.prepare(batch)
-        loss_qvalue = self.bound_losses.value_loss(batch, prepared)
+    def gradient_step(self, batch: TensorDictBase, bc_batch: TensorDictBase | None, *,
+                      critic_loss: Callable[[], torch.Tensor], actor_loss: Callable[[], torch.Tensor],
+                      bc_loss: Callable[[TensorDictBase], TensorDictBase]) -> dict[str, float]:
+        """The step :meth:`update` takes, with the losses from the functions given (``update``'s
+        are the bound losses; TorchRL's own forward path, the tests' oracle, passes its own): the
+        critic step, and on every ``policy_delay``-th call the actor step with the BC term and the
+        soft update of the targets."""
+        actor_step = self.next_update_trains_actor
+        self.num_updates += 1
+        loss_qvalue = critic_loss()
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_qvalue.backward()
         self.critic_optimizer.step()
@@ -229,10 +239,10 @@ class TD3Agent:
         if not actor_step:
             return losses
 
-        loss_actor = self.bound_losses.actor_loss(prepared)
+        loss_actor = actor_loss()
         total = loss_actor
         if self._uses_bc():
-            bc = self.bound_losses.bc(self.bc_data(batch, bc_batch))
+            bc = bc_loss(self.bc_data(batch, bc_batch))
             total = total + bc["loss_bc"]
             losses["loss_bc"] = bc["loss_bc"].item()
             losses["bc_distance"] = bc["bc_distance"].item()
