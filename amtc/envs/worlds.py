@@ -15,8 +15,14 @@ that a world of one's own plugs in beside the two here (``docs/world.md`` says h
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import importlib.util
+import os
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -282,38 +288,21 @@ SCRIPT = "__main__"
 
 def _module_of(make: WorldFactory) -> str:
     """The importable module ``make`` is defined in, or :data:`SCRIPT`."""
-    import sys
-
     module = getattr(make, "__module__", None)
     if module is None or module == SCRIPT or not getattr(sys.modules.get(module), "__file__", None):
         return SCRIPT
     return module
 
 
-def import_world_module(target: str) -> None:
-    """Import ``target``, a module's name (``my_worlds``, ``package.worlds``) or the path of a
-    ``.py`` file, for the worlds its import registers; a module already imported is not imported
-    again. Raises :class:`WorldImportError` naming the target and the reason."""
-    import importlib
-    import sys
-
-    if not isinstance(target, str) or not target.strip():
-        raise WorldImportError(f"a world module is a module's name or a .py file's path, got {target!r}")
-    if target.endswith(".py") or "/" in target:
-        _import_file(Path(target).resolve(), target)
-        return
-    if target in sys.modules:
-        return
-    import importlib.util
-    import os
-
-    top = target.partition(".")[0]
-    if importlib.util.find_spec(top) is None and (os.path.exists(f"{top}.py") or os.path.isdir(top)) \
-            and "" not in sys.path:
-        sys.path.append(os.getcwd())  # as ``python -m`` would find it; console scripts leave the folder out
-    _IMPORTING.append(target)
+@contextlib.contextmanager
+def _registering_from(source: str | None, target: str):
+    """Worlds registered in the block come from ``source`` (None: an installed plugin); an error
+    the block raises is a :class:`WorldImportError` naming ``target``."""
+    _IMPORTING.append(source)
     try:
-        importlib.import_module(target)
+        yield
+    except WorldImportError:
+        raise
     except ImportError as error:
         raise WorldImportError(f"world module {target} cannot be imported: {error}") from error
     except Exception as error:
@@ -323,18 +312,36 @@ def import_world_module(target: str) -> None:
         _IMPORTING.pop()
 
 
-def _import_file(path, target: str) -> None:
-    """Import a ``.py`` file as the module of its stem's name (so that what it pickles unpickles in
-    another process that imported it), once."""
-    import importlib.util
-    import sys
+def import_world_module(target: str) -> str:
+    """Import ``target``, a module's name (``my_worlds``, ``package.worlds``) or the path of a
+    ``.py`` file, for the worlds its import registers; a module already imported is not imported
+    again. Returns the source the registrations record (the module's name, or the file's absolute
+    path), which the config's ``imports`` keeps. Raises :class:`WorldImportError` naming the
+    target and the reason."""
+    if not isinstance(target, str) or not target.strip():
+        raise WorldImportError(f"a world module is a module's name or a .py file's path, got {target!r}")
+    if target.endswith(".py") or "/" in target:
+        return _import_file(Path(target).resolve(), target)
+    if target in sys.modules:
+        return target
+    top = target.partition(".")[0]
+    if importlib.util.find_spec(top) is None and (os.path.exists(f"{top}.py") or os.path.isdir(top)) \
+            and "" not in sys.path:
+        sys.path.append(os.getcwd())  # as ``python -m`` would find it; console scripts leave the folder out
+    with _registering_from(target, target):
+        importlib.import_module(target)
+    return target
 
+
+def _import_file(path: Path, target: str) -> str:
+    """Import a ``.py`` file as the module of its stem's name (so that what it pickles unpickles in
+    another process that imported it), once; returns its path."""
     if not path.is_file():
         raise WorldImportError(f"world module {target}: no such file")
     loaded = sys.modules.get(path.stem)
     if loaded is not None:
         if getattr(loaded, "__file__", None) and str(path) == str(Path(loaded.__file__).resolve()):
-            return
+            return str(path)
         raise WorldImportError(f"world module {target}: a module named {path.stem!r} is imported already; "
                                f"rename the file")
     spec = importlib.util.spec_from_file_location(path.stem, path)
@@ -342,15 +349,13 @@ def _import_file(path, target: str) -> None:
         raise WorldImportError(f"world module {target}: not a Python file")
     module = importlib.util.module_from_spec(spec)
     sys.modules[path.stem] = module
-    _IMPORTING.append(str(path))
     try:
-        spec.loader.exec_module(module)
-    except Exception as error:
+        with _registering_from(str(path), target):
+            spec.loader.exec_module(module)
+    except WorldImportError:
         sys.modules.pop(path.stem, None)
-        raise WorldImportError(f"world module {target} failed while importing: "
-                               f"{type(error).__name__}: {error}") from error
-    finally:
-        _IMPORTING.pop()
+        raise
+    return str(path)
 
 
 def load_world_plugins() -> None:
@@ -361,21 +366,16 @@ def load_world_plugins() -> None:
     if _PLUGINS_LOADED:
         return
     _PLUGINS_LOADED = True
-    from importlib.metadata import entry_points
-
     for entry in entry_points(group=ENTRY_POINT_GROUP):
         if entry.name in BUILT_IN or entry.name in _REGISTERED:
             continue
         try:
-            _IMPORTING.append(None)
-            try:
+            with _registering_from(None, entry.value):
                 loaded = entry.load()
-            finally:
-                _IMPORTING.pop()
-            if entry.attr is not None:
-                loaded()
-        except Exception as error:  # noqa: BLE001 - a broken plugin must not take the other worlds down
-            _PLUGIN_ERRORS[entry.name] = f"{entry.value} failed: {type(error).__name__}: {error}"
+                if entry.attr is not None:
+                    loaded()
+        except WorldImportError as error:  # a broken plugin must not take the other worlds down
+            _PLUGIN_ERRORS[entry.name] = str(error)
             continue
         if entry.name not in _REGISTERED:
             _PLUGIN_ERRORS[entry.name] = f"{entry.value} was loaded but registered no world {entry.name!r}"
@@ -401,8 +401,6 @@ def world_sources(names: Sequence[str]) -> list[str]:
     script cannot be imported elsewhere: a ``ValueError`` says how to make it importable."""
     sources = []
     for name in names:
-        if name in BUILT_IN:
-            continue
         source = world_source(name)
         if source is None:
             continue

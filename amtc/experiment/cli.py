@@ -63,15 +63,12 @@ def import_world_modules(argv: list[str] | None) -> list[str]:
     (a file by its absolute path)."""
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument("--import", dest="imports", action="append", default=[])
-    targets = parser.parse_known_args(argv)[0].imports
     recorded = []
-    for target in targets:
+    for target in parser.parse_known_args(argv)[0].imports:
         try:
-            import_world_module(target)
+            recorded.append(import_world_module(target))
         except ImportError as error:
             raise UserError(f"--import {target}: {error}") from error
-        is_file = target.endswith(".py") or "/" in target
-        recorded.append(str(Path(target).resolve()) if is_file else target)
     return recorded
 
 
