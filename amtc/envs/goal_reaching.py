@@ -102,7 +102,7 @@ import numpy as np
 from gymnasium import spaces
 
 from amtc.envs.observations import CAR_SPEC
-from amtc.envs.rendering import FrameWindow
+from amtc.envs.rendering import RENDER_MODES, FrameWindow, check_render_mode
 from amtc.envs.rules import STUDENT_FAILURE_REWARD, STUDENT_SUCCESS_REWARD, SUCCESS_RADIUS, distance_to_goal, reached
 from amtc.envs.world import check_seed
 from amtc.envs.worlds import WorldSpec, check_reset_options, check_world_name, make_world
@@ -110,7 +110,6 @@ from amtc.envs.worlds import WorldSpec, check_reset_options, check_world_name, m
 STUDENT = "student"
 GOAL_DICT = "goal_dict"
 OBSERVATION_FORMATS = (STUDENT, GOAL_DICT)
-RENDER_MODES = ("rgb_array", "human")
 
 
 def goal_dict_space(spec: WorldSpec = CAR_SPEC) -> spaces.Dict:
@@ -171,8 +170,7 @@ class GoalReachingEnv(gym.Env):
         if world != "car" and layout is not None:
             raise ValueError(f"layout is the car world's; the {world} world has none (got {layout!r})")
 
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        check_render_mode(render_mode)
         if not isinstance(observation_format, str) or observation_format not in OBSERVATION_FORMATS:
             raise ValueError(f"observation_format must be one of {OBSERVATION_FORMATS}, got {observation_format!r}")
         if (observation_format == GOAL_DICT) != isinstance(self, GoalDictReachingEnv):

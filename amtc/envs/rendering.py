@@ -120,6 +120,16 @@ def draw_caption(
     return np.asarray(image, dtype=np.uint8)
 
 
+RENDER_MODES = ("rgb_array", "human")
+"""The envs' render modes: the picture returned, or shown in a :class:`FrameWindow`."""
+
+
+def check_render_mode(render_mode) -> None:
+    """A ``ValueError`` unless ``render_mode`` is None or one of :data:`RENDER_MODES`."""
+    if render_mode is not None and render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+
+
 class FrameWindow:
     """``render_mode="human"``: the ``"rgb_array"`` frames shown in one matplotlib figure, replaced
     at each :meth:`show`. With an interactive backend the figure is a window, redrawn at once; with

@@ -215,7 +215,7 @@ import numpy as np
 from pettingzoo import AECEnv
 from pettingzoo.utils import wrappers
 
-from amtc.envs.rendering import STUDENT_PATH, TEACHER_PATH, FrameWindow
+from amtc.envs.rendering import RENDER_MODES, STUDENT_PATH, TEACHER_PATH, FrameWindow, check_render_mode
 from amtc.envs.rules import (
     STUDENT_FAILURE_REWARD,
     STUDENT_PHASE,
@@ -237,7 +237,6 @@ GOAL_WALL_MARGIN = 0.5
 """How far inside the walls a goal moved by ``goal_offset`` is kept (m)."""
 NOISE_TRIES = 100
 """Draws of a moved start (``start_noise``) before the exact one is kept."""
-RENDER_MODES = ("rgb_array", "human")
 
 
 class _OrderEnforcing(wrappers.OrderEnforcingWrapper):
@@ -336,8 +335,7 @@ class raw_env(AECEnv):
         self.start_noise = _finite("start_noise", start_noise)
         if self.start_noise < 0:
             raise ValueError(f"start_noise must be >= 0 (m), got {start_noise!r}")
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        check_render_mode(render_mode)
         self.render_mode = render_mode
         self._window = FrameWindow("teacher_student_v0")
         self.observation_format = check_observation_format(observation_format)
