@@ -405,7 +405,8 @@ def _start(config: Config | None, out: str | Path, resume: bool, episodes: int |
     if not resume:
         folder = RunDir.create(out, config)
         cleanup.callback(folder.close)
-    assembler = TrialAssembler(config.collector.num_envs, keep_maps=reads_maps(config), world=run_world(config))
+    maps = reads_maps(config)
+    assembler = TrialAssembler(config.collector.num_envs, keep_maps=maps, world=run_world(config))
     trial_log = TrialLog(folder.trials, config.collector.num_envs)
     state = TrainState(config.game.n_teachers, warming_up=config.collector.warmup_episodes > 0,
                        next_eval=config.eval.every_episodes, next_checkpoint=config.log.checkpoint_every_episodes)
@@ -426,7 +427,7 @@ def _start(config: Config | None, out: str | Path, resume: bool, episodes: int |
     return _Run(config=config, folder=folder, device=device, env=env, agents=agents, buffers=buffers,
                 learners=Learners.make(config, agents, buffers), eval_sets=eval_sets, hard_set=hard_set,
                 eval_pool=eval_pool, assembler=assembler, trial_log=trial_log, relabeller=make_relabeller(config),
-                n_step=make_n_step(config), maps=reads_maps(config), state=state, policy=policy,
+                n_step=make_n_step(config), maps=maps, state=state, policy=policy,
                 collector=collector, tb=tb, bar=bar, started=time.perf_counter() - state.wall_time)
 
 
